@@ -1,0 +1,65 @@
+# bicompodiff — every target installs .venv on first use.
+SHELL := /bin/bash
+PY_SYS ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+TASK ?= cup
+FAST ?= 0
+export MUJOCO_GL ?= egl
+export PYTHONDONTWRITEBYTECODE := 1
+
+.DEFAULT_GOAL := help
+.PHONY: help install test lint format sim review snapshots twin-bench train-ik ik-bench \
+        train-grasp grasp-bench select-bench motion-bench exec-bench bench clean
+
+help: ## show this help
+	@grep -hE '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-14s %s\n", $$1, $$2}'
+
+$(STAMP): pyproject.toml
+	@test -x $(PY) || $(PY_SYS) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -e '.[dev]'
+	@touch $(STAMP)
+
+install: $(STAMP) ## create .venv and install (done automatically by every target)
+
+lint: $(STAMP) ## ruff check + format check
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+format: $(STAMP) ## apply ruff format and safe fixes
+	$(VENV)/bin/ruff check --fix .
+	$(VENV)/bin/ruff format .
+
+test: lint ## lint + the whole test suite (what CI runs)
+	$(PY) -m pytest -q
+
+sim: $(STAMP) ## plan and execute TASK (cup, t_brick, bridge_brick or a path); FAST=1 for lockstep
+	$(PY) -m executor sim $(TASK) $(if $(filter 1,$(FAST)),--lockstep,)
+
+review: $(STAMP) ## open the latest run's recording in the Rerun viewer
+	@run=$$(ls -1dt runs/*/ 2>/dev/null | head -1); test -n "$$run" || { echo "no runs/ yet: make sim first"; exit 2; }; \
+	$(VENV)/bin/rerun $$run/recording.rrd
+
+snapshots: $(STAMP) ## render docs/snapshots/<task>.png for the built-in tasks
+	for t in cup t_brick bridge_brick; do $(PY) -m twin snapshot $$t -o docs/snapshots/$$t.png; done
+
+twin-bench: $(STAMP) ## real-time factor of the twin -> results/twin_bench.*
+	$(PY) -m twin bench --out results/twin_bench
+
+train-ik: $(STAMP) ## generate IK data and train SubnetIK (<= 30 min)
+	$(PY) -m planner.kinematics.train
+
+ik-bench: $(STAMP) ## IK benchmark -> results/ik_bench.*
+	$(PY) -m planner.kinematics.bench
+
+train-grasp: $(STAMP) ## generate grasp data and train the grasp prior (<= 60 min)
+	$(PY) -m planner.grasp.train
+
+grasp-bench: $(STAMP) ## grasp prior benchmark -> results/grasp_bench.*
+	$(PY) -m planner.grasp.bench
+
+clean: ## remove caches (keeps .venv)
+	rm -rf .pytest_cache .ruff_cache build *.egg-info
