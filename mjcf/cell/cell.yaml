@@ -1,0 +1,34 @@
+# The cell config: single source for the twin and the planner (calibration rewrites it).
+# Units: metres, radians, seconds. Quaternions wxyz. World: z up, origin on the table top
+# midway between the arm bases, +y toward the workspace (DESIGN.md section 3).
+version: 1
+table:
+  center_xy: [0.0, 0.35]     # [m] table top centre
+  size_xy: [2.2, 1.3]        # [m] table top extents
+  thickness: 0.05            # [m] the top surface is z = 0
+arms:
+  left:
+    base_pos: [-0.6, 0.0, 0.0]
+    base_quat: [0.7071067811865476, 0.0, 0.0, -0.7071067811865476]   # yaw -90 deg: arm reaches +y at pan 0
+    home: [0.0, -1.5707963267948966, 1.5707963267948966, -1.5707963267948966, -1.5707963267948966, 0.0]
+  right:
+    base_pos: [0.6, 0.0, 0.0]
+    base_quat: [0.7071067811865476, 0.0, 0.0, -0.7071067811865476]
+    home: [0.0, -1.5707963267948966, 1.5707963267948966, -1.5707963267948966, -1.5707963267948966, 0.0]
+gripper:
+  model: mjcf/gripper/gripper.xml
+  # T_flange_grasp: the grasp frame (DESIGN 3) relative to the UR tool0 flange
+  flange_grasp_pos: [0.0, 0.0, 0.0]
+  flange_grasp_quat: [1.0, 0.0, 0.0, 0.0]
+roles:
+  holding: left              # picks and hands over
+  receiving: right           # regrasps and places
+handover:
+  center: [0.0, 0.45, 0.45]  # [m] handover region box centre (world)
+  half_size: [0.15, 0.12, 0.12]
+  direction: null            # null: unit vector from holding base toward receiving base, horizontal
+  c_min: 0.5                 # orientation cost margin (DESIGN 6)
+planning:
+  speed_scale: 0.5           # fraction of the UR12e joint velocity limits
+  accel_limits: [2.5, 2.5, 3.0, 4.0, 4.0, 4.0]   # [rad/s^2] conservative joint accelerations
+  cartesian_speed: 0.1       # [m/s] TCP speed on approach/retreat segments

@@ -1,0 +1,174 @@
+"""The cell config (mjcf/cell/cell.yaml): base poses, home, gripper mount, handover region.
+
+The single source that the twin and the planner read (DESIGN.md section 4).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+MJCF_DIR = REPO_ROOT / "mjcf"
+DEFAULT_CELL = MJCF_DIR / "cell" / "cell.yaml"
+ARMS = ("left", "right")
+JOINT_NAMES = (
+    "shoulder_pan",
+    "shoulder_lift",
+    "elbow",
+    "wrist_1",
+    "wrist_2",
+    "wrist_3",
+)
+
+#: UR12e (UR10e kinematics) DH parameters, from Universal Robots' published DH table.
+UR12E_DH_D = np.array([0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655])  # [m]
+UR12E_DH_A = np.array([0.0, -0.6127, -0.57155, 0.0, 0.0, 0.0])  # [m]
+UR12E_DH_ALPHA = np.array([np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0])  # [rad]
+UR12E_Q_MIN = np.array([-2 * np.pi, -2 * np.pi, -np.pi, -2 * np.pi, -2 * np.pi, -2 * np.pi])
+UR12E_Q_MAX = -UR12E_Q_MIN
+UR12E_VMAX = np.array([2.094, 2.094, 3.142, 3.142, 3.142, 3.142])  # [rad/s]
+UR12E_EFFORT = np.array([330.0, 330.0, 150.0, 54.0, 54.0, 54.0])  # [N m]
+
+
+class CellConfigError(ValueError):
+    """The cell config file is missing a field or holds an invalid value."""
+
+
+def quat_to_mat(q_wxyz) -> np.ndarray:
+    """Rotation matrix (3, 3) of a unit quaternion given as wxyz."""
+    w, x, y, z = np.asarray(q_wxyz, dtype=float) / np.linalg.norm(q_wxyz)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def pose_to_T(pos, quat_wxyz) -> np.ndarray:
+    """Homogeneous transform (4, 4) from a position and a wxyz quaternion."""
+    T = np.eye(4)
+    T[:3, :3] = quat_to_mat(quat_wxyz)
+    T[:3, 3] = pos
+    return T
+
+
+@dataclass(frozen=True)
+class ArmConfig:
+    name: str
+    base_pos: np.ndarray  #: (3,) [m] world position of the DH base frame
+    base_quat: np.ndarray  #: (4,) wxyz world orientation of the DH base frame
+    home: np.ndarray  #: (6,) [rad] home joint configuration
+
+    @property
+    def T_world_base(self) -> np.ndarray:
+        return pose_to_T(self.base_pos, self.base_quat)
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    path: Path
+    arms: dict[str, ArmConfig]
+    table_center_xy: np.ndarray  #: (2,) [m]
+    table_size_xy: np.ndarray  #: (2,) [m]
+    table_thickness: float  #: [m]
+    gripper_model: Path
+    T_flange_grasp: np.ndarray  #: (4, 4) grasp frame in the flange (tool0) frame
+    holding_arm: str
+    receiving_arm: str
+    handover_center: np.ndarray  #: (3,) [m] world
+    handover_half_size: np.ndarray  #: (3,) [m]
+    handover_direction: np.ndarray  #: (3,) unit, world
+    handover_c_min: float
+    speed_scale: float
+    accel_limits: np.ndarray  #: (6,) [rad/s^2]
+    cartesian_speed: float  #: [m/s]
+    raw: dict = field(repr=False, default_factory=dict)
+
+    def T_world_base(self, arm: str) -> np.ndarray:
+        return self.arms[arm].T_world_base
+
+    def home(self, arm: str) -> np.ndarray:
+        return self.arms[arm].home.copy()
+
+
+def _get(d: dict, key: str, path: Path, where: str = ""):
+    if not isinstance(d, dict) or key not in d:
+        raise CellConfigError(f"{path}: missing field '{where}{key}'")
+    return d[key]
+
+
+def _vec(v, n: int, path: Path, where: str) -> np.ndarray:
+    a = np.asarray(v, dtype=float)
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise CellConfigError(f"{path}: field '{where}' must be {n} finite numbers, got {v!r}")
+    return a
+
+
+def load_cell(path: str | Path = DEFAULT_CELL) -> CellConfig:
+    """Read and validate the cell config."""
+    path = Path(path)
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise CellConfigError(f"{path}: file not found") from None
+    except yaml.YAMLError as e:
+        raise CellConfigError(f"{path}: invalid YAML ({str(e).splitlines()[0]})") from None
+    arms = {}
+    for name in ARMS:
+        a = _get(_get(raw, "arms", path), name, path, "arms.")
+        where = f"arms.{name}."
+        home = _vec(_get(a, "home", path, where), 6, path, where + "home")
+        if np.any(home < UR12E_Q_MIN) or np.any(home > UR12E_Q_MAX):
+            raise CellConfigError(f"{path}: '{where}home' is outside the joint ranges")
+        arms[name] = ArmConfig(
+            name=name,
+            base_pos=_vec(_get(a, "base_pos", path, where), 3, path, where + "base_pos"),
+            base_quat=_vec(_get(a, "base_quat", path, where), 4, path, where + "base_quat"),
+            home=home,
+        )
+    table = _get(raw, "table", path)
+    grip = _get(raw, "gripper", path)
+    roles = _get(raw, "roles", path)
+    ho = _get(raw, "handover", path)
+    plan = _get(raw, "planning", path)
+    holding, receiving = roles.get("holding"), roles.get("receiving")
+    if {holding, receiving} != set(ARMS):
+        raise CellConfigError(f"{path}: roles must name 'left' and 'right' once each")
+    d = ho.get("direction")
+    if d is None:
+        d = arms[receiving].base_pos - arms[holding].base_pos
+        d[2] = 0.0
+    d = _vec(d, 3, path, "handover.direction")
+    if np.linalg.norm(d) < 1e-9:
+        raise CellConfigError(f"{path}: handover direction is zero")
+    model = REPO_ROOT / _get(grip, "model", path, "gripper.")
+    return CellConfig(
+        path=path,
+        arms=arms,
+        table_center_xy=_vec(_get(table, "center_xy", path, "table."), 2, path, "table.center_xy"),
+        table_size_xy=_vec(_get(table, "size_xy", path, "table."), 2, path, "table.size_xy"),
+        table_thickness=float(_get(table, "thickness", path, "table.")),
+        gripper_model=model,
+        T_flange_grasp=pose_to_T(
+            _vec(grip.get("flange_grasp_pos", [0, 0, 0]), 3, path, "gripper.flange_grasp_pos"),
+            _vec(grip.get("flange_grasp_quat", [1, 0, 0, 0]), 4, path, "gripper.flange_grasp_quat"),
+        ),
+        holding_arm=holding,
+        receiving_arm=receiving,
+        handover_center=_vec(_get(ho, "center", path, "handover."), 3, path, "handover.center"),
+        handover_half_size=_vec(
+            _get(ho, "half_size", path, "handover."), 3, path, "handover.half_size"
+        ),
+        handover_direction=d / np.linalg.norm(d),
+        handover_c_min=float(ho.get("c_min", 0.5)),
+        speed_scale=float(plan.get("speed_scale", 0.5)),
+        accel_limits=_vec(plan.get("accel_limits", [2.5] * 6), 6, path, "planning.accel_limits"),
+        cartesian_speed=float(plan.get("cartesian_speed", 0.1)),
+        raw=raw,
+    )
