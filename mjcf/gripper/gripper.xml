@@ -29,7 +29,7 @@
   </default>
 
   <worldbody>
-    <body name="gripper_base" childclass="gripper">
+    <body name="gripper_base" gravcomp="1" childclass="gripper">
       <inertial pos="0 0 0.07" mass="0.8" diaginertia="0.0022 0.0016 0.0012"/>
       <site name="grasp" pos="0 0 0"/>
       <site name="tcp" pos="0 0 0.19"/>
@@ -37,14 +37,14 @@
       <geom class="g_visual" type="box" pos="0 0 0.0775" size="0.075 0.035 0.0475"/>
       <geom name="coupling_col" class="g_collision" type="cylinder" fromto="0 0 0 0 0 0.03" size="0.04"/>
       <geom name="palm_col" class="g_collision" type="box" pos="0 0 0.0775" size="0.075 0.035 0.0475"/>
-      <body name="finger_right">
+      <body name="finger_right" gravcomp="1">
         <joint name="finger_right_joint" class="finger_joint" axis="1 0 0"/>
         <inertial pos="0.016 0 0.17" mass="0.1" diaginertia="0.00008 0.00008 0.00002"/>
         <geom class="g_visual" type="box" pos="0.016 0 0.17" size="0.008 0.014 0.045" rgba="0.3 0.3 0.33 1"/>
         <geom name="finger_right_col" class="g_collision" type="box" pos="0.016 0 0.17" size="0.008 0.014 0.045"/>
         <geom name="pad_right" class="pad" pos="0.004 0 0.19"/>
       </body>
-      <body name="finger_left">
+      <body name="finger_left" gravcomp="1">
         <joint name="finger_left_joint" class="finger_joint" axis="-1 0 0"/>
         <inertial pos="-0.016 0 0.17" mass="0.1" diaginertia="0.00008 0.00008 0.00002"/>
         <geom class="g_visual" type="box" pos="-0.016 0 0.17" size="0.008 0.014 0.045" rgba="0.3 0.3 0.33 1"/>

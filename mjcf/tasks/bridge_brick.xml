@@ -27,7 +27,7 @@
     <geom name="clutter_box_l" class="fixture" type="box" pos="0.2 0.74 0.2" size="0.04 0.05 0.05"/>
     <geom name="clutter_can_r" class="fixture" type="cylinder" pos="0.5 0.73 0.21" size="0.035 0.06" rgba="0.5 0.6 0.5 1"/>
     <geom name="clutter_box_back" class="fixture" type="box" pos="0.35 0.795 0.18" size="0.06 0.02 0.03"/>
-    <body name="object" pos="-0.35 0.513582 0.0355" quat="0.707107 0.707107 0 0">
+    <body name="object" pos="-0.35 0.513578 0.0349891" quat="0.707053 0.707161 0 0">
       <freejoint/>
       <geom type="box" pos="0 0 0.0135821" quat="1 0 0 0" size="0.065 0.025 0.015" name="part0" class="object" rgba="0.2 0.55 0.9 1"/>
       <geom type="box" pos="-0.045 0 -0.0189179" quat="1 0 0 0" size="0.02 0.025 0.0175" name="part1" class="object" rgba="0.2 0.55 0.9 1"/>

@@ -15,7 +15,7 @@
   </default>
   <worldbody>
 
-    <body name="object" pos="-0.295834 0.640697 0.045" quat="0.707107 -0.707107 0 0">
+    <body name="object" pos="-0.295815 0.640695 0.0449823" quat="0.707126 -0.707088 0.000148068 0.00014807">
       <freejoint/>
       <geom type="box" pos="0.0378341 0 0.00930252" quat="1 0 0 0" size="0.003 0.0120539 0.05" name="part0" class="object" rgba="0.85 0.25 0.2 1"/>
       <geom type="box" pos="0.0322071 0.021 0.00930252" quat="0.965926 0 0 0.258819" size="0.003 0.0120539 0.05" name="part1" class="object" rgba="0.85 0.25 0.2 1"/>

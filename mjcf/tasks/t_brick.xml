@@ -15,7 +15,7 @@
   </default>
   <worldbody>
     <geom name="shelf" class="fixture" type="box" pos="0.35 0.65 0.06" size="0.12 0.1 0.06"/>
-    <body name="object" pos="-0.3 0.576 0.0205" quat="1 0 0 0">
+    <body name="object" pos="-0.3 0.576001 0.0199852" quat="1 -2.29795e-05 2.1381e-12 -3.30579e-10">
       <freejoint/>
       <geom type="box" pos="0 0.024 0" quat="1 0 0 0" size="0.06 0.02 0.02" name="part0" class="object" rgba="0.95 0.65 0.1 1"/>
       <geom type="box" pos="0 -0.036 0" quat="1 0 0 0" size="0.02 0.04 0.02" name="part1" class="object" rgba="0.95 0.65 0.1 1"/>

@@ -1,0 +1,121 @@
+"""The twin: MuJoCo physics of cell + task at 2 ms with the UR12e servo emulation."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from twin.cell import ARMS, UR12E_VMAX, pose_to_T
+from twin.gripper import gripper_geometry
+from twin.scene import Scene, build_scene
+from twin.servo import JointServo
+
+#: [rad/s^2] acceleration limit of the servo's own profile for large setpoint jumps
+SERVO_AMAX = np.array([6.0, 6.0, 8.0, 12.0, 12.0, 12.0])
+GRIPPER_CLOSE_CMD = -0.02  #: [m] commanded past closed so the pads squeeze at the force limit
+
+
+class Twin:
+    """Cell + task in MuJoCo. Joint setpoints go through `JointServo`; `step()` advances 2 ms."""
+
+    def __init__(self, task, cell=None, scene: Scene | None = None):
+        self.scene = scene if scene is not None else build_scene(task, cell)
+        self.model = self.scene.model
+        self.data = mujoco.MjData(self.model)
+        self.dt = float(self.model.opt.timestep)
+        self.servos = {
+            a: JointServo(np.zeros(6), UR12E_VMAX, SERVO_AMAX, self.dt) for a in ARMS
+        }
+        self.reset()
+
+    # --- state ---------------------------------------------------------------------------
+    def reset(self) -> None:
+        mujoco.mj_resetDataKeyframe(self.model, self.data, self.model.key("home").id)
+        for a in ARMS:
+            self.servos[a].reset(self.get_q(a))
+        mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def get_q(self, arm: str) -> np.ndarray:
+        return self.data.qpos[self.scene.arms[arm].qpos].copy()
+
+    def get_qd(self, arm: str) -> np.ndarray:
+        return self.data.qvel[self.scene.arms[arm].dof].copy()
+
+    def set_q(self, arm: str, q) -> None:
+        """Teleport an arm (zero velocity) and hold it there."""
+        ix = self.scene.arms[arm]
+        self.data.qpos[ix.qpos] = q
+        self.data.qvel[ix.dof] = 0.0
+        self.servos[arm].reset(np.asarray(q, float))
+        self.data.ctrl[ix.act_pos] = q
+        self.data.ctrl[ix.act_vel] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def command(self, arm: str, q, qd=None) -> None:
+        """A joint setpoint (6,) [rad] with optional velocity feed-forward (6,) [rad/s]."""
+        self.servos[arm].command(np.asarray(q, float), None if qd is None else np.asarray(qd))
+
+    def gripper(self, arm: str, close: bool, width: float | None = None) -> None:
+        """Close (squeeze at the force limit) or open (to `width` [m], default full stroke)."""
+        ix = self.scene.arms[arm]
+        if close:
+            self.data.ctrl[ix.act_gripper] = GRIPPER_CLOSE_CMD
+        else:
+            self.data.ctrl[ix.act_gripper] = gripper_geometry().stroke if width is None else width
+
+    def set_gripper_width(self, arm: str, width: float) -> None:
+        """Teleport the fingers to an opening `width` [m] and command it."""
+        ix = self.scene.arms[arm]
+        self.data.qpos[ix.gripper_qpos] = width / 2
+        self.data.ctrl[ix.act_gripper] = width
+        mujoco.mj_forward(self.model, self.data)
+
+    def gripper_width(self, arm: str) -> float:
+        return float(self.data.ten_length[self.scene.arms[arm].width_tendon])
+
+    def object_pose(self) -> np.ndarray:
+        """T_world_object (4, 4)."""
+        a = self.scene.object_qpos
+        return pose_to_T(self.data.qpos[a : a + 3], self.data.qpos[a + 3 : a + 7])
+
+    def set_object_pose(self, T_world_object: np.ndarray) -> None:
+        a = self.scene.object_qpos
+        q = np.zeros(4)
+        mujoco.mju_mat2Quat(q, np.ascontiguousarray(T_world_object[:3, :3]).ravel())
+        self.data.qpos[a : a + 3] = T_world_object[:3, 3]
+        self.data.qpos[a + 3 : a + 7] = q
+        self.data.qvel[self.scene.object_dof : self.scene.object_dof + 6] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def site_pose(self, site: int) -> np.ndarray:
+        T = np.eye(4)
+        T[:3, :3] = self.data.site_xmat[site].reshape(3, 3)
+        T[:3, 3] = self.data.site_xpos[site]
+        return T
+
+    def grasp_pose(self, arm: str) -> np.ndarray:
+        """T_world_grasp (4, 4) of an arm's gripper."""
+        return self.site_pose(self.scene.arms[arm].grasp_site)
+
+    # --- time ----------------------------------------------------------------------------
+    def step(self, n: int = 1) -> None:
+        """Advance n periods of 2 ms, updating the servo references each period."""
+        d = self.data
+        for _ in range(n):
+            for a in ARMS:
+                ix = self.scene.arms[a]
+                q_ref, qd_ref = self.servos[a].update()
+                d.ctrl[ix.act_pos] = q_ref
+                d.ctrl[ix.act_vel] = qd_ref
+            mujoco.mj_step(self.model, d)
+
+    def contacts(self) -> list[tuple[str, str, float]]:
+        """Active contacts as (geom1 name, geom2 name, distance)."""
+        m = self.model
+        return [
+            (m.geom(c.geom1).name, m.geom(c.geom2).name, float(c.dist)) for c in self.data.contact
+        ]
