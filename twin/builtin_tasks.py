@@ -17,13 +17,30 @@ import numpy as np
 from twin.cell import MJCF_DIR, quat_to_mat
 
 TASK_DIR = MJCF_DIR / "tasks"
-OBJ_RGBA = {"cup": "0.85 0.25 0.2 1", "t_brick": "0.95 0.65 0.1 1", "bridge_brick": "0.2 0.55 0.9 1"}
+OBJ_RGBA = {
+    "cup": "0.85 0.25 0.2 1",
+    "t_brick": "0.95 0.65 0.1 1",
+    "bridge_brick": "0.2 0.55 0.9 1",
+}
 
 
 def _q_axis(axis, angle_deg: float) -> np.ndarray:
     a = math.radians(angle_deg) / 2
     v = np.asarray(axis, float) / np.linalg.norm(axis)
     return np.array([math.cos(a), *(math.sin(a) * v)])
+
+
+def _qmul(a, b) -> np.ndarray:
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
 
 
 def _fmt(v) -> str:
@@ -161,7 +178,9 @@ def _task_xml(name, difficulty, parts, density, com, init, target, fixtures) -> 
 
 
 def _box(name, pos, size, cls="fixture"):
-    return f'    <geom name="{name}" class="{cls}" type="box" pos="{_fmt(pos)}" size="{_fmt(size)}"/>'
+    return (
+        f'    <geom name="{name}" class="{cls}" type="box" pos="{_fmt(pos)}" size="{_fmt(size)}"/>'
+    )
 
 
 def main() -> None:
@@ -172,7 +191,7 @@ def main() -> None:
         "easy",
         *cup_parts(),
         init=((-0.3, 0.6, 0.045 - 0.0), q_side),
-        target=((0.3, 0.6, 0.0005), (1, 0, 0, 0)),
+        target=((0.3, 0.6, 0.0005), _q_axis((0, 0, 1), 60.0)),
         fixtures="",
     )
     # t_brick: flat on the table, placed standing (bar down, stem up) on a shelf block
@@ -182,7 +201,10 @@ def main() -> None:
         "medium",
         *t_brick_parts(),
         init=((-0.3, 0.55, 0.0005), (1, 0, 0, 0)),
-        target=((0.35, 0.65 + 0.02, 0.12 + 0.0705), _q_axis((1, 0, 0), -90.0)),
+        target=(
+            (0.35, 0.65 + 0.02, 0.12 + 0.0705),
+            _qmul(_q_axis((0, 0, 1), 25.0), _q_axis((1, 0, 0), -90.0)),
+        ),
         fixtures=shelf,
     )
     # bridge_brick: lying on its face in a bin, placed upright into a cluttered shelf
@@ -215,7 +237,7 @@ def main() -> None:
         "hard",
         *bridge_parts(),
         init=((bx, by, 0.01 + 0.025 + 0.0005), _q_axis((1, 0, 0), 90.0)),
-        target=((sx, sy - 0.03, 0.15 + 0.0005), (1, 0, 0, 0)),
+        target=((sx, sy - 0.03, 0.15 + 0.0005), _q_axis((0, 0, 1), 10.0)),
         fixtures=bin_geoms + "\n" + shelf_geoms,
     )
     for n in ("cup", "t_brick", "bridge_brick"):

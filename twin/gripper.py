@@ -47,9 +47,7 @@ def _cover_box(center: np.ndarray, half: np.ndarray, spacing: float) -> np.ndarr
     """Spheres whose union contains an axis-aligned box (centre, half extents)."""
     n = np.maximum(1, np.ceil(2 * half / spacing)).astype(int)
     cell_half = half / n
-    axes = [
-        center[i] - half[i] + cell_half[i] * (2 * np.arange(n[i]) + 1) for i in range(3)
-    ]
+    axes = [center[i] - half[i] + cell_half[i] * (2 * np.arange(n[i]) + 1) for i in range(3)]
     g = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     r = float(np.linalg.norm(cell_half))  # circumscribes each cell
     return np.concatenate([g, np.full((len(g), 1), r)], axis=1)

@@ -119,7 +119,10 @@ def build_scene(task: Task | str, cell: CellConfig | None = None) -> Scene:
             act_vel=np.array([m.actuator(p + j + "_vel").id for j in JOINT_NAMES]),
             act_gripper=m.actuator(p + "gripper/fingers").id,
             gripper_qpos=np.array(
-                [m.jnt_qposadr[m.joint(p + f"gripper/finger_{s}_joint").id] for s in ("left", "right")]
+                [
+                    m.jnt_qposadr[m.joint(p + f"gripper/finger_{s}_joint").id]
+                    for s in ("left", "right")
+                ]
             ),
             width_tendon=m.tendon(p + "gripper/width").id,
             flange_site=m.site(p + "flange").id,
@@ -133,11 +136,14 @@ def build_scene(task: Task | str, cell: CellConfig | None = None) -> Scene:
     obj_geoms = np.array(
         [g for g in range(m.ngeom) if m.geom_bodyid[g] == obj.id and m.geom_contype[g]]
     )
+    robot_bodies = set(np.concatenate([a.body_ids for a in arms.values()]).tolist())
     static = np.array(
         [
             g
             for g in range(m.ngeom)
-            if m.geom_bodyid[g] == 0 and (m.geom_contype[g] or m.geom_conaffinity[g])
+            if m.body_weldid[m.geom_bodyid[g]] == 0
+            and m.geom_bodyid[g] not in robot_bodies
+            and (m.geom_contype[g] or m.geom_conaffinity[g])
         ]
     )
     # the composed model's home keyframe: both arms at home, object at its initial pose

@@ -23,9 +23,7 @@ class Twin:
         self.model = self.scene.model
         self.data = mujoco.MjData(self.model)
         self.dt = float(self.model.opt.timestep)
-        self.servos = {
-            a: JointServo(np.zeros(6), UR12E_VMAX, SERVO_AMAX, self.dt) for a in ARMS
-        }
+        self.servos = {a: JointServo(np.zeros(6), UR12E_VMAX, SERVO_AMAX, self.dt) for a in ARMS}
         self.reset()
 
     # --- state ---------------------------------------------------------------------------

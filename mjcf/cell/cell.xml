@@ -20,7 +20,7 @@
            diffuse="0.3 0.3 0.3"/>
     <geom name="floor" type="plane" size="4 4 0.1" pos="0 0 -0.75" material="floor"
           contype="0" conaffinity="0" group="2"/>
-    <camera name="overview" pos="0 -1.6 1.6" xyaxes="1 0 0 0 0.62 0.78"/>
+    <camera name="overview" pos="0 -1.7 1.9" xyaxes="1 0 0 0 0.631 0.776"/>
     <camera name="front" pos="0 2.3 1.1" xyaxes="-1 0 0 0 -0.42 0.91"/>
     <camera name="top" pos="0 0.45 2.6" xyaxes="1 0 0 0 1 0"/>
   </worldbody>

@@ -33,7 +33,7 @@
       <geom type="box" pos="-0.045 0 -0.0189179" quat="1 0 0 0" size="0.02 0.025 0.0175" name="part1" class="object" rgba="0.2 0.55 0.9 1"/>
       <geom type="box" pos="0.045 0 -0.0189179" quat="1 0 0 0" size="0.02 0.025 0.0175" name="part2" class="object" rgba="0.2 0.55 0.9 1"/>
     </body>
-    <body name="target" mocap="true" pos="0.35 0.69 0.186918" quat="1 0 0 0">
+    <body name="target" mocap="true" pos="0.35 0.69 0.186918" quat="0.996195 0 0 0.0871557">
       <geom type="box" pos="0 0 0.0135821" quat="1 0 0 0" size="0.065 0.025 0.015" contype="0" conaffinity="0" group="2" rgba="0.2 0.55 0.9 0.35"/>
       <geom type="box" pos="-0.045 0 -0.0189179" quat="1 0 0 0" size="0.02 0.025 0.0175" contype="0" conaffinity="0" group="2" rgba="0.2 0.55 0.9 0.35"/>
       <geom type="box" pos="0.045 0 -0.0189179" quat="1 0 0 0" size="0.02 0.025 0.0175" contype="0" conaffinity="0" group="2" rgba="0.2 0.55 0.9 0.35"/>

@@ -34,7 +34,7 @@
       <geom type="box" pos="0.0548341 0 -0.0146975" quat="1 0 0 0" size="0.016 0.006 0.005" name="part14" class="object" rgba="0.85 0.25 0.2 1"/>
       <geom type="box" pos="0.0678341 0 0.0113025" quat="1 0 0 0" size="0.005 0.006 0.031" name="part15" class="object" rgba="0.85 0.25 0.2 1"/>
     </body>
-    <body name="target" mocap="true" pos="0.304166 0.6 0.0411975" quat="1 0 0 0">
+    <body name="target" mocap="true" pos="0.302083 0.603608 0.0411975" quat="0.866025 0 0 0.5">
       <geom type="box" pos="0.0378341 0 0.00930252" quat="1 0 0 0" size="0.003 0.0120539 0.05" contype="0" conaffinity="0" group="2" rgba="0.85 0.25 0.2 0.35"/>
       <geom type="box" pos="0.0322071 0.021 0.00930252" quat="0.965926 0 0 0.258819" size="0.003 0.0120539 0.05" contype="0" conaffinity="0" group="2" rgba="0.85 0.25 0.2 0.35"/>
       <geom type="box" pos="0.0168341 0.0363731 0.00930252" quat="0.866025 0 0 0.5" size="0.003 0.0120539 0.05" contype="0" conaffinity="0" group="2" rgba="0.85 0.25 0.2 0.35"/>

@@ -20,7 +20,7 @@
       <geom type="box" pos="0 0.024 0" quat="1 0 0 0" size="0.06 0.02 0.02" name="part0" class="object" rgba="0.95 0.65 0.1 1"/>
       <geom type="box" pos="0 -0.036 0" quat="1 0 0 0" size="0.02 0.04 0.02" name="part1" class="object" rgba="0.95 0.65 0.1 1"/>
     </body>
-    <body name="target" mocap="true" pos="0.35 0.69 0.1645" quat="0.707107 -0.707107 0 0">
+    <body name="target" mocap="true" pos="0.341548 0.688126 0.1645" quat="0.690346 -0.690346 -0.153046 0.153046">
       <geom type="box" pos="0 0.024 0" quat="1 0 0 0" size="0.06 0.02 0.02" contype="0" conaffinity="0" group="2" rgba="0.95 0.65 0.1 0.35"/>
       <geom type="box" pos="0 -0.036 0" quat="1 0 0 0" size="0.02 0.04 0.02" contype="0" conaffinity="0" group="2" rgba="0.95 0.65 0.1 0.35"/>
     </body>
