@@ -61,5 +61,8 @@ train-grasp: $(STAMP) ## generate grasp data and train the grasp prior (<= 60 mi
 grasp-bench: $(STAMP) ## grasp prior benchmark -> results/grasp_bench.*
 	$(PY) -m planner.grasp.bench
 
+exec-bench: $(STAMP) ## streaming jitter and latency over Zenoh -> results/exec_bench.*
+	$(PY) -m executor.bench
+
 clean: ## remove caches (keeps .venv)
 	rm -rf .pytest_cache .ruff_cache build *.egg-info
