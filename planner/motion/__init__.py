@@ -1,0 +1,1 @@
+"""Motion generation: key configurations (mink), paths (straight or OMPL), TOPP-RA timing."""

@@ -1,0 +1,140 @@
+"""Exact collision checking of cell states on the twin's MuJoCo model.
+
+A state is both arms' joints, both gripper openings, and the object either resting at a
+pose or held by one gripper with a fixed T_grasp_object. Counted as collisions (DESIGN 9,
+Succ %): robot-robot, robot-scene, held object-scene, and robot-object except the holding
+gripper's own contact with the object it holds. A contact counts when it penetrates deeper
+than `tol` (resting and held contacts touch at distance ~0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from twin.cell import ARMS
+from twin.scene import Scene
+
+
+@dataclass(frozen=True)
+class Held:
+    arm: str  #: the gripper holding the object
+    T_grasp_object: np.ndarray  #: (4, 4) object pose in that gripper's grasp frame
+
+
+@dataclass(frozen=True)
+class Contact:
+    kind: str  #: robot-robot | robot-scene | object-scene | robot-object
+    geom1: str
+    geom2: str
+    dist: float  #: [m] negative = penetration
+
+
+class CellChecker:
+    """Owns an MjData of the scene model; not thread-safe (one per thread)."""
+
+    def __init__(self, scene: Scene, tol: float = 1e-3, object_tol: float = 2e-3):
+        self.scene, self.m = scene, scene.model
+        self.d = mujoco.MjData(self.m)
+        mujoco.mj_resetDataKeyframe(self.m, self.d, self.m.key("home").id)
+        self.tol, self.object_tol = tol, object_tol
+        m = self.m
+        self.owner = np.full(m.nbody, "", dtype=object)  # body -> "left"/"right"/"object"/""
+        self.gripper_of = np.full(m.nbody, "", dtype=object)
+        for a in ARMS:
+            for b in scene.arms[a].body_ids:
+                self.owner[b] = a
+                if "/gripper/" in m.body(b).name:
+                    self.gripper_of[b] = a
+        self.owner[scene.object_body] = "object"
+        code = {"": 0, "left": 1, "right": 2, "object": 3}
+        self._geom_owner = np.array([code[self.owner[b]] for b in m.geom_bodyid])
+        self._geom_gripper = np.array([code[self.gripper_of[b]] for b in m.geom_bodyid])
+        self.T_world_object = scene.task.T_world_object_init.copy()
+        self.held: Held | None = None
+
+    # --- state ---------------------------------------------------------------------------
+    def set_state(
+        self,
+        q: dict[str, np.ndarray],
+        width: dict[str, float] | None = None,
+        held: Held | None = None,
+        T_world_object: np.ndarray | None = None,
+    ) -> None:
+        """Arms at q[arm] (6,), grippers at width[arm] [m]; object held or resting."""
+        d, sc = self.d, self.scene
+        for a, qa in q.items():
+            d.qpos[sc.arms[a].qpos] = qa
+        for a, w in (width or {}).items():
+            d.qpos[sc.arms[a].gripper_qpos] = w / 2
+        self.held = held
+        if T_world_object is not None:
+            self.T_world_object = np.asarray(T_world_object, float)
+        if held is not None:
+            mujoco.mj_kinematics(self.m, d)
+            s = sc.arms[held.arm].grasp_site
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = d.site_xmat[s].reshape(3, 3), d.site_xpos[s]
+            self.T_world_object = T @ held.T_grasp_object
+        self._set_object(self.T_world_object)
+        mujoco.mj_kinematics(self.m, d)
+
+    def _set_object(self, T: np.ndarray) -> None:
+        a = self.scene.object_qpos
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(T[:3, :3]).ravel())
+        self.d.qpos[a : a + 3] = T[:3, 3]
+        self.d.qpos[a + 3 : a + 7] = quat
+
+    def grasp_pose(self, arm: str) -> np.ndarray:
+        s = self.scene.arms[arm].grasp_site
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = self.d.site_xmat[s].reshape(3, 3), self.d.site_xpos[s]
+        return T
+
+    # --- queries -------------------------------------------------------------------------
+    def _pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(geom pairs (n, 2), distances (n,), kind codes (n,)) of counted contacts."""
+        m, d = self.m, self.d
+        mujoco.mj_collision(m, d)
+        if d.ncon == 0:
+            return np.zeros((0, 2), int), np.zeros(0), np.zeros(0, int)
+        g = d.contact.geom[: d.ncon]
+        dist = d.contact.dist[: d.ncon]
+        o = self._geom_owner[g]  # (n, 2): 0 scene, 1 left, 2 right, 3 object
+        robot = (o == 1) | (o == 2)
+        obj = o == 3
+        kind = np.full(len(g), -1)
+        kind[robot[:, 0] & robot[:, 1]] = 0  # robot-robot (or self)
+        kind[(robot[:, 0] & (o[:, 1] == 0)) | (robot[:, 1] & (o[:, 0] == 0))] = 1  # robot-scene
+        ro = (robot[:, 0] & obj[:, 1]) | (robot[:, 1] & obj[:, 0])
+        if self.held is not None:
+            hg = self._geom_gripper[g] == (1 if self.held.arm == "left" else 2)
+            ro &= ~(hg[:, 0] | hg[:, 1])
+            kind[(obj[:, 0] & (o[:, 1] == 0)) | (obj[:, 1] & (o[:, 0] == 0))] = 2
+        kind[ro] = 3
+        tol = np.where(kind >= 2, self.object_tol, self.tol)
+        sel = (kind >= 0) & (dist < -tol)
+        return g[sel], dist[sel], kind[sel]
+
+    def contacts(self) -> list[Contact]:
+        """Collisions of the current state (see module doc)."""
+        g, dist, kind = self._pairs()
+        names = ("robot-robot", "robot-scene", "object-scene", "robot-object")
+        return [
+            Contact(names[k], self.m.geom(a).name, self.m.geom(b).name, float(x))
+            for (a, b), x, k in zip(g, dist, kind, strict=True)
+        ]
+
+    def collides(self) -> bool:
+        """Fast boolean query of the current state."""
+        return len(self._pairs()[1]) > 0
+
+    def in_collision(self) -> bool:
+        return self.collides()
+
+    def check(self, q: dict[str, np.ndarray], **kw) -> list[Contact]:
+        self.set_state(q, **kw)
+        return self.contacts()

@@ -1,0 +1,56 @@
+"""The cell collision checker classifies contacts as DESIGN 9 counts them."""
+
+import numpy as np
+import pytest
+
+from planner.motion.collision import CellChecker, Held
+from twin.scene import build_scene
+
+
+@pytest.fixture(scope="module")
+def checker():
+    return CellChecker(build_scene("t_brick"))
+
+
+def _home(ch):
+    return {a: ch.scene.cell.home(a) for a in ("left", "right")}
+
+
+def test_home_is_free(checker):
+    assert checker.check(_home(checker)) == []
+
+
+def test_arm_into_table_is_robot_scene(checker):
+    q = _home(checker)
+    q["left"] = np.array([0.0, 0.5, 0.0, 0.0, 0.0, 0.0])  # upper arm tilted down into the table
+    kinds = {c.kind for c in checker.check(q)}
+    assert "robot-scene" in kinds
+
+
+def test_arms_into_each_other_is_robot_robot(checker):
+    q = _home(checker)
+    q["left"] = np.array([-1.2, -0.3, 0.0, -1.57, -1.57, 0.0])  # reaching toward +x
+    q["right"] = np.array([1.2, -0.3, 0.0, -1.57, -1.57, 0.0])  # reaching toward -x
+    kinds = {c.kind for c in checker.check(q)}
+    assert "robot-robot" in kinds
+
+
+def test_held_object_in_shelf_and_gripper_exemption(checker):
+    q = _home(checker)
+    checker.set_state(q, width={"left": 0.04})
+    T_wg = checker.grasp_pose("left")
+    # object centred between the pads: the holding gripper touches it, which is allowed
+    T_go = np.eye(4)
+    T_go[2, 3] = 0.19
+    held = Held("left", T_go)
+    assert all(c.kind != "robot-object" for c in checker.check(q, held=held))
+    # the same object resting (not held) inside the closed gripper counts as robot-object
+    checker.set_state(q, width={"left": 0.0}, held=None, T_world_object=T_wg @ T_go)
+    assert "robot-object" in {c.kind for c in checker.contacts()}
+    # held object pushed into the shelf block: object-scene
+    shelf_top = np.eye(4)
+    shelf_top[:3, 3] = [0.35, 0.65, 0.1]  # inside the shelf block (top at 0.12)
+    checker.set_state(q, held=None, T_world_object=shelf_top)
+    assert checker.contacts() == []  # a resting object is not checked against the scene
+    checker.held = Held("left", np.linalg.inv(T_wg) @ shelf_top)
+    assert "object-scene" in {c.kind for c in checker.contacts()}

@@ -1,0 +1,67 @@
+"""TOPP-RA timing (limits on every sample, duplicates) and joint paths (straight / OMPL)."""
+
+import numpy as np
+import pytest
+
+from planner.motion.paths import PathError, interpolate, plan_path
+from planner.motion.timing import dedupe, time_path
+from twin.cell import UR12E_VMAX
+
+V = 0.5 * UR12E_VMAX
+A = np.array([2.5, 2.5, 3.0, 4.0, 4.0, 4.0])
+
+
+def _limits_ok(tr, v, a):
+    assert np.all(np.abs(tr.qd) <= v * (1 + 1e-6))
+    qdd_fd = np.gradient(np.gradient(tr.q, tr.t, axis=0), tr.t, axis=0)[1:-1]
+    assert np.all(np.abs(qdd_fd) <= a * 1.06)
+    np.testing.assert_allclose(np.diff(tr.t)[:-1], 0.002, atol=1e-12)
+
+
+def test_timed_path_respects_limits_and_endpoints():
+    W = np.array([[0, 0, 0, 0, 0, 0], [0.5, -0.3, 0.4, 0.2, 0.1, 0], [1.0, 0.2, -0.3, 0.5, 0.3, 1]])
+    tr = time_path(W, V, A)
+    _limits_ok(tr, V, A)
+    np.testing.assert_allclose(tr.q[0], W[0], atol=1e-12)
+    np.testing.assert_allclose(tr.q[-1], W[-1], atol=1e-12)
+    assert np.all(tr.qd[0] == 0) and np.all(tr.qd[-1] == 0)
+    assert tr.duration > np.max(np.abs(W[-1] - W[0]) / V)  # not faster than the limits allow
+
+
+def test_duplicate_waypoints_are_removed():
+    W = np.array([[0.0] * 6, [0.0] * 6, [0.3] * 6, [0.3] * 6, [0.6] * 6])
+    assert len(dedupe(W)) == 3
+    tr = time_path(W, V, A)
+    _limits_ok(tr, V, A)
+    one = time_path(np.zeros((3, 6)), V, A)
+    assert one.duration == 0.0 and one.q.shape == (1, 6)
+
+
+def test_straight_segment_is_linear():
+    W = np.array([[0.0] * 6, [0.4, -0.2, 0.3, 0.1, 0.0, -0.5]])
+    tr = time_path(W, V, A)
+    s = (tr.q - W[0]) / (W[1] - W[0] + 1e-300)
+    moving = np.abs(W[1] - W[0]) > 0
+    assert np.ptp(s[:, moving], axis=1).max() < 1e-6  # all joints on the same line
+
+
+def _wall(q):
+    return not (abs(q[0]) < 0.3 and abs(q[1]) < 1.0)
+
+
+def test_straight_when_free_ompl_when_blocked():
+    p = plan_path(lambda q: True, np.zeros(6), np.ones(6), "free")
+    assert p.planner == "straight" and len(p.waypoints) == 2
+    a, b = np.array([-1.0, 0, 0, 0, 0, 0]), np.array([1.0, 0, 0, 0, 0, 0])
+    p = plan_path(_wall, a, b, "around the wall", timeout_s=2.0)
+    assert p.planner == "rrtconnect"
+    assert all(_wall(q) for q in interpolate(p.waypoints, 0.005))
+    np.testing.assert_allclose(p.waypoints[[0, -1]], [a, b])
+
+
+def test_impossible_segment_names_itself():
+    a, b = np.array([-1.0, 0, 0, 0, 0, 0]), np.array([1.0, 0, 0, 0, 0, 0])
+    with pytest.raises(PathError, match="segment 'blocked'.*no path"):
+        plan_path(lambda q: abs(q[0]) > 0.3, a, b, "blocked", timeout_s=0.3)
+    with pytest.raises(PathError, match="goal configuration is in collision"):
+        plan_path(lambda q: q[0] < 0.5, a, b, "bad goal")
