@@ -1,0 +1,395 @@
+"""The executor <-> robot protocol (DESIGN.md section 8): one codec for every side.
+
+High-rate messages (servo setpoints, robot state) use a fixed little-endian binary layout
+with a version byte and a message-type byte; low-rate ones (gripper commands, info, world
+objects) are UTF-8 JSON carrying the same version. docs/protocol.md documents every byte.
+
+Every receiver validates with the functions here: size, version, type, finite values,
+joint limits and step size. A message that fails raises `ProtocolError` whose `fault` is
+one bit of `Fault`; the receiver drops it, counts it and reports the bit in its state.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import math
+import struct
+from dataclasses import dataclass, field
+
+import numpy as np
+
+VERSION = 1  #: protocol version, byte 0 of every binary message and "v" of every JSON one
+DEFAULT_PREFIX = "bicell"
+PERIOD_S = 0.002  #: [s] nominal servo and state period (500 Hz)
+
+MSG_SERVO = 1
+MSG_STATE = 2
+
+#: servo: version u8, type u8, flags u16, session u32, seq u64, t f64, q 6*f64, qd 6*f64
+SERVO_FMT = struct.Struct("<BBHIQd6d6d")
+#: state: version u8, type u8, mode u16, faults u32, state_seq u64, t f64,
+#: applied_seq u64, applied_t f64, q 6*f64, qd 6*f64, gripper_width f64,
+#: gripper_flags u32, gripper_cmd_id u32, dropped u32, received u32
+STATE_FMT = struct.Struct("<BBHIQdQd6d6ddIIII")
+SERVO_SIZE = SERVO_FMT.size  # 120
+STATE_SIZE = STATE_FMT.size  # 160
+
+
+class Fault(enum.IntFlag):
+    """Fault bits of the state message (latched until the next executor session)."""
+
+    BAD_SIZE = 1 << 0  #: a message of the wrong length was dropped
+    BAD_VERSION = 1 << 1  #: a message of another protocol version was dropped
+    BAD_TYPE = 1 << 2  #: wrong message type byte, or undecodable JSON
+    NOT_FINITE = 1 << 3  #: NaN or inf in a setpoint or command
+    JOINT_LIMIT = 1 << 4  #: a setpoint outside the joint ranges
+    STEP_TOO_BIG = 1 << 5  #: a setpoint farther from the last one than the velocity limit allows
+    SEQ_ORDER = 1 << 6  #: a setpoint whose seq did not increase
+    BAD_GRIPPER = 1 << 7  #: an invalid gripper command
+    EXECUTOR_LOST = 1 << 8  #: the executor's liveliness token vanished while streaming
+    SETPOINT_TIMEOUT = 1 << 9  #: setpoints stopped while streaming
+    ROBOT_STOP = 1 << 10  #: protective/emergency stop or driver error reported by the backend
+    CLAMPED = 1 << 11  #: a setpoint was clamped before it was applied (bridges)
+
+
+#: faults that come from a message that was dropped (never applied)
+MESSAGE_FAULTS = (
+    Fault.BAD_SIZE
+    | Fault.BAD_VERSION
+    | Fault.BAD_TYPE
+    | Fault.NOT_FINITE
+    | Fault.JOINT_LIMIT
+    | Fault.STEP_TOO_BIG
+    | Fault.SEQ_ORDER
+    | Fault.BAD_GRIPPER
+)
+
+
+class Mode(enum.IntEnum):
+    """Robot-side mode in the state message."""
+
+    IDLE = 0  #: no executor session: holding the current position
+    TRACKING = 1  #: applying streamed setpoints
+    HOLD = 2  #: holding after setpoints stopped or the executor vanished
+    FAULT = 3  #: stopped by the robot (protective stop, driver error)
+
+
+class GripperFlag(enum.IntFlag):
+    """Gripper bits of the state message."""
+
+    MOVING = 1 << 0  #: the fingers are moving toward the last command
+    DONE = 1 << 1  #: the last command finished (width reached, or closed and stalled)
+    HELD = 1 << 2  #: closed and stalled on an object (width above the empty-close width)
+    FAULT = 1 << 3  #: the gripper reported an error
+
+
+class ProtocolError(ValueError):
+    """A message that must be dropped; `fault` says why (one Fault bit)."""
+
+    def __init__(self, fault: Fault, message: str):
+        super().__init__(message)
+        self.fault = Fault(fault)
+
+
+# --- servo ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Servo:
+    """One joint setpoint. seq increases by one per period within a session."""
+
+    session: int  #: executor session id (u32); a new id starts a new session on the robot
+    seq: int  #: setpoint sequence number (u64)
+    t: float  #: [s] time the setpoint is for, on the robot's clock (state t)
+    q: np.ndarray  #: (6,) [rad]
+    qd: np.ndarray  #: (6,) [rad/s] velocity feed-forward
+    flags: int = 0  #: reserved, 0
+
+
+def encode_servo(sp: Servo) -> bytes:
+    return SERVO_FMT.pack(
+        VERSION,
+        MSG_SERVO,
+        sp.flags,
+        sp.session,
+        sp.seq,
+        sp.t,
+        *map(float, sp.q),
+        *map(float, sp.qd),
+    )
+
+
+def _header(buf: bytes, size: int, msg_type: int, what: str) -> None:
+    if len(buf) != size:
+        raise ProtocolError(Fault.BAD_SIZE, f"{what}: {len(buf)} bytes, expected {size}")
+    if buf[0] != VERSION:
+        raise ProtocolError(Fault.BAD_VERSION, f"{what}: version {buf[0]}, expected {VERSION}")
+    if buf[1] != msg_type:
+        raise ProtocolError(Fault.BAD_TYPE, f"{what}: type {buf[1]}, expected {msg_type}")
+
+
+def decode_servo(buf: bytes) -> Servo:
+    """Decode and check size, version, type and finiteness. Raises ProtocolError."""
+    _header(buf, SERVO_SIZE, MSG_SERVO, "servo")
+    v = SERVO_FMT.unpack(buf)
+    t, q, qd = v[5], np.array(v[6:12]), np.array(v[12:18])
+    if not (math.isfinite(t) and np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        raise ProtocolError(Fault.NOT_FINITE, "servo: non-finite t, q or qd")
+    return Servo(session=v[3], seq=v[4], t=t, q=q, qd=qd, flags=v[2])
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Joint limits a robot side enforces on every setpoint."""
+
+    q_min: np.ndarray  #: (6,) [rad]
+    q_max: np.ndarray  #: (6,) [rad]
+    vmax: np.ndarray  #: (6,) [rad/s]
+    period: float = PERIOD_S  #: [s]
+    step_margin: float = 1.5  #: allowed step = step_margin * vmax * max(dt, period) + step_tol
+    step_tol: float = 1e-4  #: [rad]
+    start_tol: float = 0.02  #: [rad] first setpoint of a session vs the measured q
+
+    def to_json(self) -> dict:
+        return {
+            "q_min": self.q_min.tolist(),
+            "q_max": self.q_max.tolist(),
+            "vmax": self.vmax.tolist(),
+            "period_s": self.period,
+        }
+
+
+def ur12e_limits() -> Limits:
+    from twin.cell import UR12E_Q_MAX, UR12E_Q_MIN, UR12E_VMAX
+
+    return Limits(UR12E_Q_MIN.copy(), UR12E_Q_MAX.copy(), UR12E_VMAX.copy())
+
+
+def check_setpoint(
+    sp: Servo,
+    lim: Limits,
+    q_prev: np.ndarray,
+    t_prev: float | None,
+    seq_prev: int | None,
+) -> None:
+    """Check a decoded setpoint against limits and the previous one. Raises ProtocolError.
+
+    q_prev: (6,) last applied setpoint, or the measured q for a session's first setpoint
+    (then t_prev and seq_prev are None and the step must be within `start_tol`).
+    """
+    if np.any(sp.q < lim.q_min) or np.any(sp.q > lim.q_max):
+        j = int(np.argmax((sp.q < lim.q_min) | (sp.q > lim.q_max)))
+        raise ProtocolError(Fault.JOINT_LIMIT, f"servo seq {sp.seq}: joint {j} outside its range")
+    if seq_prev is not None and sp.seq <= seq_prev:
+        raise ProtocolError(Fault.SEQ_ORDER, f"servo seq {sp.seq} after {seq_prev}")
+    step = np.abs(sp.q - q_prev)
+    if t_prev is None:
+        allowed = np.full(6, lim.start_tol)
+    else:
+        allowed = lim.step_margin * lim.vmax * max(sp.t - t_prev, lim.period) + lim.step_tol
+    if np.any(step > allowed):
+        j = int(np.argmax(step - allowed))
+        raise ProtocolError(
+            Fault.STEP_TOO_BIG,
+            f"servo seq {sp.seq}: joint {j} step {step[j]:.4f} rad > {allowed[j]:.4f}",
+        )
+
+
+# --- state ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class State:
+    """What a robot side publishes every period."""
+
+    t: float  #: [s] robot clock (simulated time for the twin)
+    q: np.ndarray  #: (6,) [rad] measured
+    qd: np.ndarray  #: (6,) [rad/s] measured
+    gripper_width: float  #: [m] opening between the pads
+    mode: int = Mode.IDLE
+    faults: int = 0  #: Fault bits
+    state_seq: int = 0  #: increases by one per published state
+    applied_seq: int = 0  #: seq of the last setpoint applied (0: none yet)
+    applied_t: float = 0.0  #: [s] t of that setpoint
+    gripper_flags: int = 0  #: GripperFlag bits
+    gripper_cmd_id: int = 0  #: id of the last accepted gripper command
+    dropped: int = 0  #: messages dropped as invalid since the robot side started
+    received: int = 0  #: servo messages received since the robot side started
+
+
+def encode_state(s: State) -> bytes:
+    return STATE_FMT.pack(
+        VERSION,
+        MSG_STATE,
+        int(s.mode),
+        int(s.faults),
+        s.state_seq,
+        s.t,
+        s.applied_seq,
+        s.applied_t,
+        *map(float, s.q),
+        *map(float, s.qd),
+        s.gripper_width,
+        int(s.gripper_flags),
+        s.gripper_cmd_id,
+        s.dropped & 0xFFFFFFFF,
+        s.received & 0xFFFFFFFF,
+    )
+
+
+def decode_state(buf: bytes) -> State:
+    _header(buf, STATE_SIZE, MSG_STATE, "state")
+    v = STATE_FMT.unpack(buf)
+    s = State(
+        mode=v[2],
+        faults=v[3],
+        state_seq=v[4],
+        t=v[5],
+        applied_seq=v[6],
+        applied_t=v[7],
+        q=np.array(v[8:14]),
+        qd=np.array(v[14:20]),
+        gripper_width=v[20],
+        gripper_flags=v[21],
+        gripper_cmd_id=v[22],
+        dropped=v[23],
+        received=v[24],
+    )
+    if not (math.isfinite(s.t) and np.all(np.isfinite(s.q)) and math.isfinite(s.gripper_width)):
+        raise ProtocolError(Fault.NOT_FINITE, "state: non-finite t, q or gripper width")
+    return s
+
+
+# --- gripper (JSON) ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class GripperCommand:
+    """Open to `width` (None: full stroke) or close (squeeze with `force`, None: default)."""
+
+    cmd_id: int  #: > 0, increases per command within a session
+    close: bool
+    width: float | None = None  #: [m]
+    force: float | None = None  #: [N]
+    session: int = 0
+
+
+def encode_gripper(c: GripperCommand) -> bytes:
+    d = {"v": VERSION, "id": c.cmd_id, "cmd": "close" if c.close else "open"}
+    d.update(width=c.width, force=c.force, session=c.session)
+    return json.dumps(d).encode()
+
+
+def decode_gripper(buf: bytes, stroke: float, max_force: float) -> GripperCommand:
+    """Decode and validate a gripper command. Raises ProtocolError (BAD_GRIPPER, ...)."""
+    if len(buf) > 1024:
+        raise ProtocolError(Fault.BAD_SIZE, f"gripper: {len(buf)} bytes, at most 1024")
+    try:
+        d = json.loads(buf)
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        raise ProtocolError(Fault.BAD_TYPE, "gripper: not JSON") from None
+    if not isinstance(d, dict):
+        raise ProtocolError(Fault.BAD_TYPE, "gripper: not a JSON object")
+    if d.get("v") != VERSION:
+        raise ProtocolError(Fault.BAD_VERSION, f"gripper: version {d.get('v')!r}")
+    cid, cmd = d.get("id"), d.get("cmd")
+    if not isinstance(cid, int) or isinstance(cid, bool) or not 0 < cid < 2**32:
+        raise ProtocolError(Fault.BAD_GRIPPER, f"gripper: bad id {cid!r}")
+    if cmd not in ("open", "close"):
+        raise ProtocolError(Fault.BAD_GRIPPER, f"gripper: cmd {cmd!r}, expected open|close")
+    out = {}
+    for key, hi in (("width", stroke), ("force", max_force)):
+        x = d.get(key)
+        if x is None:
+            out[key] = None
+            continue
+        if not isinstance(x, int | float) or isinstance(x, bool):
+            raise ProtocolError(Fault.BAD_GRIPPER, f"gripper: {key} {x!r} is not a number")
+        if not math.isfinite(x):
+            raise ProtocolError(Fault.NOT_FINITE, f"gripper: {key} is not finite")
+        if not 0.0 <= x <= hi:
+            raise ProtocolError(Fault.BAD_GRIPPER, f"gripper: {key} {x} outside [0, {hi}]")
+        out[key] = float(x)
+    session = d.get("session", 0)
+    if not isinstance(session, int) or isinstance(session, bool) or not 0 <= session < 2**32:
+        raise ProtocolError(Fault.BAD_GRIPPER, f"gripper: bad session {session!r}")
+    return GripperCommand(cid, cmd == "close", out["width"], out["force"], session)
+
+
+# --- info and world objects (JSON) -----------------------------------------------------------
+@dataclass
+class Info:
+    """Answer of the `<prefix>/<arm>/info` queryable."""
+
+    arm: str
+    model: str  #: e.g. "UR12e (MuJoCo twin)"
+    joint_names: list[str]
+    limits: Limits
+    clock: str  #: "realtime" or "lockstep"
+    gripper: dict = field(default_factory=dict)  #: stroke [m], max_force [N], model
+    extra: dict = field(default_factory=dict)  #: anything else (task name, ...)
+
+    def encode(self) -> bytes:
+        d = {"v": VERSION, "arm": self.arm, "model": self.model, "joint_names": self.joint_names}
+        d.update(self.limits.to_json(), clock=self.clock, gripper=self.gripper, extra=self.extra)
+        return json.dumps(d).encode()
+
+    @staticmethod
+    def decode(buf: bytes) -> Info:
+        try:
+            d = json.loads(buf)
+            if d.get("v") != VERSION:
+                raise ProtocolError(Fault.BAD_VERSION, f"info: version {d.get('v')!r}")
+            lim = Limits(
+                np.array(d["q_min"], float),
+                np.array(d["q_max"], float),
+                np.array(d["vmax"], float),
+                float(d["period_s"]),
+            )
+            return Info(
+                d["arm"], d["model"], d["joint_names"], lim, d["clock"], d["gripper"], d["extra"]
+            )
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
+            if isinstance(e, ProtocolError):
+                raise
+            raise ProtocolError(Fault.BAD_TYPE, f"info: malformed ({e})") from None
+
+
+def encode_objects(t: float, poses: dict[str, tuple]) -> bytes:
+    """World objects: name -> (pos (3,), quat wxyz (4,)) at simulated time t [s]."""
+    objs = {
+        k: {"pos": [float(x) for x in p], "quat_wxyz": [float(x) for x in q]}
+        for k, (p, q) in poses.items()
+    }
+    return json.dumps({"v": VERSION, "t": t, "objects": objs}).encode()
+
+
+def decode_objects(buf: bytes) -> tuple[float, dict[str, tuple[np.ndarray, np.ndarray]]]:
+    try:
+        d = json.loads(buf)
+        if d.get("v") != VERSION:
+            raise ProtocolError(Fault.BAD_VERSION, f"objects: version {d.get('v')!r}")
+        poses = {
+            k: (np.array(o["pos"], float), np.array(o["quat_wxyz"], float))
+            for k, o in d["objects"].items()
+        }
+        return float(d["t"]), poses
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        if isinstance(e, ProtocolError):
+            raise
+        raise ProtocolError(Fault.BAD_TYPE, f"objects: malformed ({e})") from None
+
+
+# --- key expressions ------------------------------------------------------------------------
+def key(prefix: str, arm: str, what: str) -> str:
+    """`<prefix>/<arm>/<what>` with what in servo, gripper, state, info, alive."""
+    return f"{prefix}/{arm}/{what}"
+
+
+def executor_alive_key(prefix: str) -> str:
+    return f"{prefix}/executor/alive"
+
+
+def objects_key(prefix: str) -> str:
+    return f"{prefix}/world/objects"
+
+
+def describe_faults(bits: int) -> str:
+    """'BAD_SIZE|NOT_FINITE' or 'none'."""
+    names = [f.name for f in Fault if bits & f]
+    return "|".join(names) if names else "none"
