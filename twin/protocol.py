@@ -25,6 +25,7 @@ PERIOD_S = 0.002  #: [s] nominal servo and state period (500 Hz)
 
 MSG_SERVO = 1
 MSG_STATE = 2
+SERVO_END = 1 << 0  #: servo flag: last setpoint of the session (apply it, then hold; no fault)
 
 #: servo: version u8, type u8, flags u16, session u32, seq u64, t f64, q 6*f64, qd 6*f64
 SERVO_FMT = struct.Struct("<BBHIQd6d6d")
@@ -102,7 +103,7 @@ class Servo:
     t: float  #: [s] time the setpoint is for, on the robot's clock (state t)
     q: np.ndarray  #: (6,) [rad]
     qd: np.ndarray  #: (6,) [rad/s] velocity feed-forward
-    flags: int = 0  #: reserved, 0
+    flags: int = 0  #: SERVO_END or 0 (other bits reserved, 0)
 
 
 def encode_servo(sp: Servo) -> bytes:

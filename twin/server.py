@@ -1,0 +1,277 @@
+"""`python -m twin serve TASK`: the MuJoCo twin behind the robot-side protocol.
+
+Both arms of one physics answer as `<prefix>/left` and `<prefix>/right` (twin.robot_side),
+and the object pose goes out on `<prefix>/world/objects`.
+
+Clocks:
+- realtime: one 2 ms physics step per wall-clock period (drift-free schedule), like a robot;
+  the newest setpoint is applied each period.
+- lockstep: while an executor streams, the physics advances only with setpoints: each
+  setpoint (one per arm) moves simulated time by its t minus the previous setpoint's t
+  (at least one step). Deterministic and as fast as the CPU allows. With no setpoints for
+  `idle_after` seconds the twin holds and keeps simulating in real time.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+import time
+
+import numpy as np
+
+from twin import protocol as P
+from twin.cell import ARMS, JOINT_NAMES
+from twin.robot_side import ArmServer, Pacer, Reading
+from twin.zenoh_cfg import DEFAULT_ENDPOINT, DEFAULT_LEASE_MS, open_session
+
+OBJECTS_EVERY = 10  #: publish world objects every n physics steps (50 Hz)
+GRIP_EMPTY_WIDTH = 0.004  #: [m] a close that stalls below this holds nothing
+GRIP_OPEN_TOL = 0.002  #: [m] an open command is done within this of its width
+GRIP_STALL_SPEED = 0.002  #: [m/s] width speed below which a closing gripper has stalled
+JOIN_WAIT = 0.05  #: [s] lockstep: wait this long for every arm to join a new session
+GRIP_MIN_TIME = 0.06  #: [s] a gripper command is not done before this
+
+
+class TwinArm:
+    """ArmBackend of one twin arm; the physics is stepped by the server."""
+
+    def __init__(self, twin, arm: str):
+        from twin.gripper import gripper_geometry
+
+        self.twin, self.arm = twin, arm
+        self.stroke = gripper_geometry().stroke
+        self.cmd: P.GripperCommand | None = None
+        self.cmd_time = 0.0
+        self.width_prev = twin.gripper_width(arm)
+        self.width_speed = 0.0
+
+    def read(self) -> Reading:
+        tw = self.twin
+        return Reading(
+            t=tw.time,
+            q=tw.get_q(self.arm),
+            qd=tw.get_qd(self.arm),
+            gripper_width=tw.gripper_width(self.arm),
+            gripper_flags=self.gripper_flags(),
+        )
+
+    def servo(self, q, qd) -> None:
+        self.twin.command(self.arm, q, qd)
+
+    def hold(self) -> None:
+        self.twin.command(self.arm, self.twin.servos[self.arm].q_ref.copy(), np.zeros(6))
+
+    def gripper(self, cmd: P.GripperCommand) -> None:
+        self.cmd, self.cmd_time = cmd, self.twin.time
+        self.twin.gripper(self.arm, cmd.close, cmd.width)
+
+    def after_step(self) -> None:
+        w = self.twin.gripper_width(self.arm)
+        self.width_speed = 0.8 * self.width_speed + 0.2 * abs(w - self.width_prev) / self.twin.dt
+        self.width_prev = w
+
+    def gripper_flags(self) -> int:
+        c = self.cmd
+        if c is None:
+            return int(P.GripperFlag.DONE)
+        w = self.width_prev
+        settled = self.twin.time - self.cmd_time >= GRIP_MIN_TIME
+        if c.close:
+            done = settled and self.width_speed < GRIP_STALL_SPEED
+            f = P.GripperFlag.DONE if done else P.GripperFlag.MOVING
+            if done and w > GRIP_EMPTY_WIDTH:
+                f |= P.GripperFlag.HELD
+            return int(f)
+        target = self.stroke if c.width is None else c.width
+        done = settled and (abs(w - target) < GRIP_OPEN_TOL or self.width_speed < GRIP_STALL_SPEED)
+        return int(P.GripperFlag.DONE if done else P.GripperFlag.MOVING)
+
+
+class TwinServer:
+    """The twin, its two ArmServers and the objects publisher on one Zenoh session."""
+
+    def __init__(
+        self,
+        task: str,
+        listen: str = DEFAULT_ENDPOINT,
+        prefix: str = P.DEFAULT_PREFIX,
+        lockstep: bool = False,
+        setpoint_timeout: float | None = None,
+        idle_after: float = 0.2,
+        lease_ms: int = DEFAULT_LEASE_MS,
+    ):
+        from twin.gripper import gripper_geometry
+        from twin.sim import Twin
+
+        self.twin = Twin(task)
+        self.lockstep = lockstep
+        self.idle_after = idle_after
+        self.prefix = prefix
+        self.stop_event = threading.Event()
+        self._wake = threading.Event()
+        self.session = open_session(listen=[listen], lease_ms=lease_ms)
+        g = gripper_geometry()
+        lim = P.ur12e_limits()
+        clock = "lockstep" if lockstep else "realtime"
+        timeout = setpoint_timeout if setpoint_timeout is not None else (0.5 if lockstep else 0.1)
+        self.backends = {a: TwinArm(self.twin, a) for a in ARMS}
+        self.arms: dict[str, ArmServer] = {}
+        for a in ARMS:
+            info = P.Info(
+                arm=a,
+                model="UR12e (MuJoCo twin)",
+                joint_names=list(JOINT_NAMES),
+                limits=lim,
+                clock=clock,
+                gripper={"model": "2F-140-sized (twin)", "stroke": g.stroke, "max_force": 100.0},
+                extra={"task": self.twin.scene.task.name, "twin": True},
+            )
+            self.arms[a] = ArmServer(
+                self.session,
+                a,
+                self.backends[a],
+                lim,
+                info,
+                prefix=prefix,
+                setpoint_timeout=timeout,
+                gripper_stroke=g.stroke,
+                on_setpoint=self._wake.set,
+            )
+        self._objects_pub = self.session.declare_publisher(P.objects_key(prefix))
+        self.steps = 0
+
+    # --- physics ----------------------------------------------------------------------------
+    def _step(self, n: int = 1) -> None:
+        for _ in range(n):
+            self.twin.step()
+            for b in self.backends.values():
+                b.after_step()
+            self.steps += 1
+            if self.steps % OBJECTS_EVERY == 0:
+                self._publish_objects()
+
+    def _publish_objects(self) -> None:
+        tw = self.twin
+        a = tw.scene.object_qpos
+        q = tw.data.qpos
+        poses = {"object": (q[a : a + 3], q[a + 3 : a + 7])}
+        self._objects_pub.put(P.encode_objects(tw.time, poses))
+
+    def _publish(self) -> None:
+        for s in self.arms.values():
+            s.publish()
+
+    # --- loops ------------------------------------------------------------------------------
+    def _realtime_period(self) -> None:
+        for s in self.arms.values():
+            s.tick_realtime()
+        self._step()
+        self._publish()
+
+    def _lockstep_ready(self) -> bool:
+        """Every tracking arm has a queued setpoint (and at least one arm is tracking)."""
+        arms = self.arms.values()
+        tracking = [s for s in arms if s.tracking]
+        if not tracking or not all(s.has_pending() for s in tracking):
+            return False
+        # a session just started on one arm: give the other arms a moment to join it
+        joining = [s for s in arms if s.mode == P.Mode.IDLE and s.executor_alive]
+        started = max(s.session_start_wall for s in tracking)
+        return not joining or time.monotonic() - started > JOIN_WAIT
+
+    def _lockstep_step(self) -> None:
+        n = 1
+        for s in self.arms.values():
+            prev_t = s.applied_t if s.applied_seq else None
+            sp = s.next_setpoint()
+            if sp is not None:
+                if prev_t is not None:
+                    n = max(n, round((sp.t - prev_t) / self.twin.dt))
+                s.apply(sp)
+        for s in self.arms.values():
+            s.check_timeout()
+            s.service_gripper()
+        self._step(min(n, 50))
+        self._publish()
+
+    def serve(self) -> None:
+        """Run until stop_event is set."""
+        pacer = Pacer(self.twin.dt)
+        last_active = 0.0
+        while not self.stop_event.is_set():
+            if not self.lockstep:
+                self._realtime_period()
+                pacer.wait()
+                continue
+            if self._lockstep_ready():
+                self._lockstep_step()
+                last_active = time.monotonic()
+                continue
+            tracking = any(s.tracking for s in self.arms.values())
+            if tracking and time.monotonic() - last_active < self.idle_after:
+                self._wake.wait(0.002)  # waiting for the other arm's setpoint / the next one
+                self._wake.clear()
+                if not self._lockstep_ready():
+                    for s in self.arms.values():
+                        s.check_timeout()
+                continue
+            # idle: hold and simulate in real time
+            self._realtime_period()
+            pacer.wait()
+            if self._lockstep_ready():
+                pacer = Pacer(self.twin.dt)
+                last_active = time.monotonic()
+
+    def close(self) -> None:
+        for s in self.arms.values():
+            s.close()
+        self.session.close()
+
+
+def add_serve_parser(subparsers) -> None:
+    s = subparsers.add_parser("serve", help="serve the twin over Zenoh (the robot protocol)")
+    s.add_argument("task", help="built-in task name or task file path")
+    clock = s.add_mutually_exclusive_group()
+    clock.add_argument("--realtime", action="store_true", help="paced to the wall clock (default)")
+    clock.add_argument("--lockstep", action="store_true", help="time advances with setpoints")
+    s.add_argument(
+        "--listen", default=DEFAULT_ENDPOINT, help=f"endpoint (default {DEFAULT_ENDPOINT})"
+    )
+    s.add_argument("--prefix", default=P.DEFAULT_PREFIX, help="key prefix (default bicell)")
+    s.add_argument(
+        "--setpoint-timeout",
+        type=float,
+        default=None,
+        help="[s] hold after this long without setpoints (default 0.1 realtime, 0.5 lockstep)",
+    )
+    s.add_argument("--lease-ms", type=int, default=DEFAULT_LEASE_MS, help="Zenoh lease [ms]")
+    s.set_defaults(fn=_serve)
+
+
+def _serve(args) -> int:
+    server = TwinServer(
+        args.task,
+        listen=args.listen,
+        prefix=args.prefix,
+        lockstep=args.lockstep,
+        setpoint_timeout=args.setpoint_timeout,
+        lease_ms=args.lease_ms,
+    )
+
+    def _stop(*_):
+        server.stop_event.set()
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    mode = "lockstep" if args.lockstep else "realtime"
+    print(f"twin serving {args.task} ({mode}) on {args.listen} prefix {args.prefix}", flush=True)
+    try:
+        server.serve()
+    finally:
+        server.close()
+        a = server.arms
+        d = {k: v.counters.dropped for k, v in a.items()}
+        print(f"twin stopped after {server.steps} steps; dropped {d}", file=sys.stderr, flush=True)
+    return 0
