@@ -1,0 +1,226 @@
+"""IK benchmark (`make ik-bench`): analytic IK vs SubnetIK, the paper's protocol.
+
+1000 mixed queries (800 reachable: FK of random joint vectors within the limits; 200
+unreachable: beyond reach) of grasp poses in the base frame. Rows: analytic, mlp_oracle (best
+of 8 by FK), mlp_refine (FK refinement, then best of 8). Also the Spearman correlation of the
+smoothness cost through SubnetIK vs analytic IK over random reachable 4-pose tuples.
+Writes results/ik_bench.json and results/ik_bench.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from scipy.stats import pearsonr, spearmanr
+
+from planner.kinematics import data
+from planner.kinematics.analytic import AnalyticIK, pose_residual_np
+from planner.kinematics.fk import fk_np, fk_torch
+from planner.kinematics.pose import pose_errors
+from planner.kinematics.smooth import smooth_cost
+from planner.kinematics.subnetik import DEFAULT_CHECKPOINT, SubnetIK
+from twin.cell import load_cell
+
+PAPER = {  # mixed set, from the paper's appendix table
+    "analytic": (80.2, 80.2, 0.0001, 0.031),
+    "mlp_oracle": (100.0, 85.1, 3.35, 0.067),
+    "mlp_refine": (100.0, 90.1, 2.11, 0.341),
+}
+SELECT_ROT_WEIGHT = 0.1  #: [m/rad] orientation weight of the best-of-8 selection by FK
+
+
+def machine() -> str:
+    cpu = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}"
+
+
+def timed(fn, repeats: int):
+    """(result of the last call, median wall time [s])."""
+    times, out = [], None
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return out, float(np.median(times))
+
+
+def mlp_select(ik: SubnetIK, T: torch.Tensor, q_cur: torch.Tensor, steps: int, Tfg) -> torch.Tensor:
+    """SubnetIK then best of 8 by FK pose error (all in torch, batched): (B, 6)."""
+    with torch.no_grad():
+        q = ik.solve(T, q_cur, refine_steps=steps).q
+        dp, dr = pose_errors(fk_torch(q, None, Tfg), T.unsqueeze(1))
+        j = torch.argmin(dp + SELECT_ROT_WEIGHT * dr, dim=1)
+        return q[torch.arange(len(q)), j]
+
+
+def row(name, subset, returned, q, T, Tfg, t_query):
+    """Metrics of one method on one subset: returned (N,) bool, q (N, 6), T (N, 4, 4)."""
+    dp, dr = pose_residual_np(fk_np(q, None, Tfg), T)
+    succ = returned & (dp <= 0.01)
+    return {
+        "name": name,
+        "subset": subset,
+        "n": int(len(T)),
+        "return_pct": round(float(100 * returned.mean()), 2),
+        "succ_10mm_pct": round(float(100 * succ.mean()), 2),
+        "orient_err_deg": float(np.degrees(dr[returned].mean())) if returned.any() else None,
+        "pos_err_median_mm": float(1000 * np.median(dp[returned])) if returned.any() else None,
+        "time_per_query_ms": round(1000 * t_query, 5),
+    }
+
+
+def spearman_rho(ik, Tfg, rng, n_tuples: int, steps: int):
+    """Spearman (and Pearson) of c_smooth through SubnetIK vs analytic IK, 4-pose tuples."""
+    T = fk_np(data.random_joints(rng, 4 * n_tuples), None, Tfg)
+    q_ref = np.zeros((len(T), 6))
+    an = AnalyticIK(Tfg).solve(T, q_ref)
+    with torch.no_grad():
+        res = ik.solve(
+            torch.as_tensor(T, dtype=torch.float32), torch.zeros(len(T), 6), refine_steps=steps
+        )
+    qm = res.q.double()
+    dp, _ = pose_errors(fk_torch(qm, None, Tfg), torch.as_tensor(T).unsqueeze(1))
+    keep = dp <= 0.01
+    keep[~keep.any(dim=1)] = True  # no hypothesis passes the FK filter: keep all
+    split = lambda x: [x[k::4] for k in range(4)]  # noqa: E731
+    c_an = smooth_cost(*split(torch.as_tensor(an.q)), masks=split(torch.as_tensor(an.ok)))
+    c_ml = smooth_cost(*split(qm), masks=split(keep))
+    c_an, c_ml = c_an.numpy(), c_ml.numpy()
+    return float(spearmanr(c_an, c_ml).statistic), float(pearsonr(c_an, c_ml).statistic)
+
+
+def md_table(rows, rho, rho_refine, meta) -> str:
+    lines = [
+        "# IK benchmark",
+        "",
+        f"`{meta['command']}` on {meta['date']}, {meta['machine']}, torch threads "
+        f"{meta['threads']}. Queries are grasp poses in the arm's base frame; {meta['n_reach']} "
+        f"reachable (FK of random joints within the limits) + {meta['n_unreach']} unreachable "
+        f"(beyond reach by {data.PUSH_RANGE[0] * 100:.0f}-{data.PUSH_RANGE[1] * 100:.0f} cm). "
+        "Times are per query, batched over the subset, median of "
+        f"{meta['repeats']} runs. Orientation error: mean over returned queries.",
+        "",
+        "| method | subset | Return % | Succ@10mm % | Orient. [deg] | Time [ms] | paper (mixed) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        pp = PAPER[r["name"]] if r["subset"] == "mixed" else None
+        paper = " / ".join(str(x) for x in pp) if pp else ""
+        ori = "n/a" if r["orient_err_deg"] is None else f"{r['orient_err_deg']:.4g}"
+        lines.append(
+            f"| {r['name']} | {r['subset']} | {r['return_pct']:.1f} | {r['succ_10mm_pct']:.1f} "
+            f"| {ori} | {r['time_per_query_ms']:.4f} | {paper} |"
+        )
+    lines += [
+        "",
+        f"Smoothness-cost fidelity (wrapped L1, PK->HO + RG->PL, {meta['n_tuples']} random "
+        f"reachable 4-pose tuples): Spearman rho = **{rho:.4f}** (SubnetIK raw), "
+        f"{rho_refine:.4f} (with FK refine).",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--checkpoint", type=Path, default=DEFAULT_CHECKPOINT)
+    ap.add_argument("--seed", type=int, default=2024, help="query seed (training uses others)")
+    ap.add_argument("--n-reach", type=int, default=800)
+    ap.add_argument("--n-unreach", type=int, default=200)
+    ap.add_argument("--tuples", type=int, default=1000)
+    ap.add_argument("--refine-steps", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--out", type=Path, default=Path("results/ik_bench"))
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    rng = np.random.default_rng(args.seed)
+
+    cell = load_cell()
+    Tfg = cell.T_flange_grasp
+    ik = SubnetIK.load(args.checkpoint, Tfg)
+    analytic = AnalyticIK(Tfg)
+    print(f"[ik-bench] building {args.n_reach} + {args.n_unreach} queries (seed {args.seed})")
+    T_r = fk_np(data.random_joints(rng, args.n_reach), None, Tfg)
+    T_u = data.beyond_reach_poses(rng, args.n_unreach) @ Tfg
+    rows = []
+    for subset, T in (("mixed", np.concatenate([T_r, T_u])), ("reachable", T_r)):
+        n = len(T)
+        q_home = np.tile(cell.home(cell.holding_arm), (n, 1))
+        Tt, qt = (
+            torch.as_tensor(T, dtype=torch.float32),
+            torch.as_tensor(q_home, dtype=torch.float32),
+        )
+        an, t_an = timed(lambda T=T, q=q_home: analytic.solve(T, q), args.repeats)  # noqa: B023
+        dp, dr = pose_residual_np(fk_np(an.q, None, Tfg), T[:, None])
+        j = np.argmin(np.where(an.ok, dp + SELECT_ROT_WEIGHT * dr, np.inf), axis=1)
+        rows.append(row("analytic", subset, an.ok.any(1), an.q[np.arange(n), j], T, Tfg, t_an / n))
+        for name, steps in (("mlp_oracle", 0), ("mlp_refine", args.refine_steps)):
+            q, t = timed(lambda s=steps, a=Tt, b=qt: mlp_select(ik, a, b, s, Tfg), args.repeats)  # noqa: B023
+            rows.append(row(name, subset, np.ones(n, bool), q.double().numpy(), T, Tfg, t / n))
+        for r in rows[-3:]:
+            print(f"[ik-bench] {r}")
+    rho, pearson = spearman_rho(ik, Tfg, rng, args.tuples, 0)
+    rho_r, _ = spearman_rho(
+        ik, Tfg, np.random.default_rng(args.seed), args.tuples, args.refine_steps
+    )
+    print(
+        f"[ik-bench] smooth-cost Spearman rho {rho:.4f} (Pearson {pearson:.4f}), refine {rho_r:.4f}"
+    )
+
+    meta = {
+        "command": "make ik-bench"
+        if not sys.argv[1:]
+        else " ".join(["python -m planner.kinematics.bench"] + sys.argv[1:]),
+        "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+        "machine": machine(),
+        "threads": args.threads,
+        "n_reach": args.n_reach,
+        "n_unreach": args.n_unreach,
+        "n_tuples": args.tuples,
+        "repeats": args.repeats,
+    }
+    out = {
+        **{k: meta[k] for k in ("command", "date", "machine")},
+        "rows": rows,
+        "smooth_spearman": rho,
+        "smooth_pearson": pearson,
+        "smooth_spearman_refine": rho_r,
+        "threads": args.threads,
+        "seed": args.seed,
+        "refine_steps": args.refine_steps,
+        "checkpoint": str(args.checkpoint.relative_to(Path.cwd()))
+        if args.checkpoint.is_relative_to(Path.cwd())
+        else str(args.checkpoint),
+        "checkpoint_meta": ik.meta,
+        "paper_mixed": {
+            k: dict(zip(["return_pct", "succ_10mm_pct", "orient_err_deg", "time_per_query_ms"], v))
+            for k, v in PAPER.items()
+        },
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.with_suffix(".json").write_text(json.dumps(out, indent=2) + "\n")
+    args.out.with_suffix(".md").write_text(md_table(rows, rho, rho_r, meta))
+    print(f"[ik-bench] wrote {args.out.with_suffix('.json')} and {args.out.with_suffix('.md')}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
