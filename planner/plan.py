@@ -43,7 +43,8 @@ class Phase:
     t: np.ndarray | None = None  #: (T,) [s] sample times relative to t0 (motion phases)
     q: dict[str, np.ndarray] = field(default_factory=dict)  #: arm -> (T, 6) [rad]
     qd: dict[str, np.ndarray] = field(default_factory=dict)  #: arm -> (T, 6) [rad/s]
-    width: float | None = None  #: [m] gripper target opening (release) or None (grip: close)
+    #: [m] release: opening to reach; grip: expected opening once closed on the object
+    width: float | None = None
     force: float | None = None  #: [N] grip force (grip phases)
 
     @property

@@ -19,7 +19,7 @@ from twin.cell import UR12E_Q_MAX, UR12E_Q_MIN
 
 ou.setLogLevel(ou.LOG_WARN)
 # OMPL accepts a seed only before its first random number: fix it once, per process
-ou.RNG.setSeed(0)
+ou.RNG.setSeed(1)
 
 
 class PathError(RuntimeError):

@@ -1,0 +1,312 @@
+"""The full bimanual sequence: pick -> handover -> regrasp -> place, as a timed Plan.
+
+Holding arm H (default left) and receiving arm R (default right):
+
+    H: home -> pre-pick -> pick (approach) -> grip -> lift -> handover pose
+    R: home -> pre-regrasp -> regrasp (approach) -> grip;  H: release -> retreat -> home
+    R: -> pre-place -> place (approach) -> release -> retreat -> home
+
+Free moves are straight joint moves when a dense check passes, else OMPL; straight
+Cartesian moves are tracked with mink; every segment is timed with TOPP-RA. Two moves of
+different arms run at the same time when the combined motion is collision-free at every
+sample. The finished plan is re-checked at every 2 ms sample.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planner.motion.cartesian import CartesianError, track_line
+from planner.motion.collision import CellChecker, Held
+from planner.motion.keyconfig import IKRefiner, KeyConfigError, solve_key_config
+from planner.motion.paths import PathError, plan_path
+from planner.motion.timing import TimingError, Trajectory, time_path
+from planner.plan import Phase
+from twin.cell import UR12E_VMAX
+from twin.gripper import gripper_geometry
+from twin.scene import Scene
+
+KEYS = ("pk", "ho", "rg", "pl")
+
+
+class MotionError(RuntimeError):
+    """Motion generation failed; str() names the segment and the reason."""
+
+
+@dataclass(frozen=True)
+class KeyPoses:
+    pk: np.ndarray  #: (4, 4) T_world_grasp, holding arm picks
+    ho: np.ndarray  #: (4, 4) holding arm at the handover
+    rg: np.ndarray  #: (4, 4) receiving arm regrasps
+    pl: np.ndarray  #: (4, 4) receiving arm places
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return {k: getattr(self, k) for k in KEYS}
+
+
+@dataclass
+class MotionConfig:
+    pregrasp_offset: float = 0.10  #: [m] back along the grasp z before pick/regrasp/place
+    lift_height: float = 0.10  #: [m] straight up after the pick
+    retreat_offset: float = 0.10  #: [m] back along the grasp z after a release
+    open_width: float | None = None  #: [m] opening before grasps (None: full stroke)
+    release_clearance: float = 0.02  #: [m] a release opens to the held width plus this
+    speed_scale: float | None = None  #: fraction of the UR12e velocity limits (None: cell)
+    accel_limits: np.ndarray | None = None  #: (6,) [rad/s^2] (None: cell)
+    cartesian_speed: float | None = None  #: [m/s] TCP speed on straight moves (None: cell)
+    ompl_timeout_s: float = 2.0  #: [s] per free segment
+    check_resolution: float = 0.01  #: [rad] dense straight-move check
+    parallel: bool = True  #: let both arms move together where that is collision-free
+
+
+@dataclass
+class MotionResult:
+    phases: list[Phase]
+    key_configs: dict[str, dict[str, np.ndarray]]
+    q_start: dict[str, np.ndarray]
+    planners: dict[str, str] = field(default_factory=dict)  #: segment -> straight/rrtconnect
+    time_s: float = 0.0
+
+
+def held_width(T_grasp_object: np.ndarray, P_object: np.ndarray) -> float:
+    """Pad opening [m] when closed on the object: the widest object point between the pads."""
+    g = gripper_geometry()
+    P = P_object @ T_grasp_object[:3, :3].T + T_grasp_object[:3, 3]
+    hy, hz = g.pad_half_size[1], g.pad_half_size[2]
+    inside = (np.abs(P[:, 1]) <= hy) & (np.abs(P[:, 2] - g.pad_center_z) <= hz)
+    if not inside.any():
+        return 0.0
+    return float(min(g.stroke, 2 * np.abs(P[inside, 0]).max()))
+
+
+def _offset(T: np.ndarray, back: float = 0.0, up: float = 0.0) -> np.ndarray:
+    out = T.copy()
+    out[:3, 3] = T[:3, 3] - back * T[:3, 2] + np.array([0.0, 0.0, up])
+    return out
+
+
+class SequencePlanner:
+    def __init__(self, scene: Scene, P_object: np.ndarray, cfg: MotionConfig | None = None):
+        self.scene, self.cfg = scene, cfg or MotionConfig()
+        cell = scene.cell
+        self.H, self.R = cell.holding_arm, cell.receiving_arm
+        self.P_object = P_object
+        self.checker = CellChecker(scene)
+        self.refiners = {a: IKRefiner(scene, a) for a in (self.H, self.R)}
+        s = self.cfg.speed_scale if self.cfg.speed_scale is not None else cell.speed_scale
+        self.vmax = UR12E_VMAX * s
+        self.amax = (
+            self.cfg.accel_limits if self.cfg.accel_limits is not None else cell.accel_limits
+        )
+        self.v_tcp = self.cfg.cartesian_speed or cell.cartesian_speed
+        self.open_w = self.cfg.open_width or gripper_geometry().stroke
+        self.grip_force = gripper_geometry().max_force
+        self.T_obj = scene.task.T_world_object_init.copy()
+
+    # --- state ---------------------------------------------------------------------------
+    def _reset_state(self):
+        cell = self.scene.cell
+        self.q = {a: cell.home(a) for a in (self.H, self.R)}
+        self.width = {self.H: self.open_w, self.R: self.open_w}
+        self.held: Held | None = None
+        self.T_obj = self.scene.task.T_world_object_init.copy()
+        self.phases: list[Phase] = []
+        self.planners: dict[str, str] = {}
+
+    def _context(self):
+        return dict(width=dict(self.width), held=self.held, T_world_object=self.T_obj)
+
+    def _free_fn(self, arm: str):
+        other = self.R if arm == self.H else self.H
+        q_other, ctx = self.q[other].copy(), self._context()
+
+        def free(q6):
+            self.checker.set_state({arm: q6, other: q_other}, **ctx)
+            return not self.checker.collides()
+
+        return free
+
+    def _qpos(self):
+        qpos = self.scene.model.key("home").qpos.copy()
+        for a, q in self.q.items():
+            qpos[self.scene.arms[a].qpos] = q
+        return qpos
+
+    # --- timing --------------------------------------------------------------------------
+    def _time(self, W: np.ndarray, name: str, arm: str | None = None, cart=False) -> Trajectory:
+        try:
+            tr = time_path(W, self.vmax, self.amax)
+            if cart and tr.duration > 0:
+                v = self._tcp_speed(arm, tr)
+                if v > self.v_tcp:
+                    k = v / self.v_tcp * 1.02
+                    tr = time_path(W, self.vmax / k, self.amax / k**2)
+        except TimingError as e:
+            raise MotionError(f"segment '{name}': {e}") from None
+        return tr
+
+    def _tcp_speed(self, arm: str, tr: Trajectory) -> float:
+        from planner.kinematics import fk_np
+
+        cell = self.scene.cell
+        T = fk_np(tr.q, cell.T_world_base(arm), cell.T_flange_grasp)
+        tcp = T[:, :3, 3] + gripper_geometry().tcp_z * T[:, :3, 2]
+        return float((np.linalg.norm(np.diff(tcp, axis=0), axis=1) / np.diff(tr.t)).max())
+
+    def _add_motion(self, kind: str, name: str, trajs: dict[str, Trajectory]):
+        n = max(len(tr.t) for tr in trajs.values())
+        t = np.arange(n) * 0.002
+        t[-1] = max(tr.duration for tr in trajs.values())
+        ph = Phase(name=name, kind=kind, arms=tuple(trajs), t=t)
+        for a, tr in trajs.items():
+            pad = n - len(tr.t)
+            ph.q[a] = np.vstack([tr.q, np.repeat(tr.q[-1:], pad, 0)])
+            ph.qd[a] = np.vstack([tr.qd, np.zeros((pad, 6))])
+            self.q[a] = tr.q[-1].copy()
+        if len(t) > 1:
+            self.phases.append(ph)
+
+    # --- segments ------------------------------------------------------------------------
+    def move(self, arm: str, q_goal: np.ndarray, name: str) -> Trajectory:
+        try:
+            p = plan_path(self._free_fn(arm), self.q[arm], q_goal, name,
+                          timeout_s=self.cfg.ompl_timeout_s,
+                          resolution=self.cfg.check_resolution)  # fmt: skip
+        except PathError as e:
+            raise MotionError(str(e)) from None
+        self.planners[name] = p.planner
+        return self._time(p.waypoints, name)
+
+    def cartesian(self, arm: str, T0, T1, kind: str, name: str):
+        try:
+            W = track_line(self.refiners[arm], self._qpos(), self.q[arm], T0, T1, name)
+        except CartesianError as e:
+            raise MotionError(str(e)) from None
+        free = self._free_fn(arm)
+        for q in W:
+            if not free(q):
+                c = self.checker.contacts()[0]
+                raise MotionError(
+                    f"segment '{name}': straight move collides ({c.kind}: {c.geom1} / {c.geom2}, "
+                    f"{-c.dist * 1000:.1f} mm)"
+                )
+        self._add_motion(kind, name, {arm: self._time(W, name, arm, cart=True)})
+
+    def key_config(self, arm: str, T: np.ndarray, name: str) -> np.ndarray:
+        try:
+            kc = solve_key_config(self.scene, arm, T, self.q[arm], self._free_fn(arm),
+                                  self.refiners[arm], self._qpos())  # fmt: skip
+        except KeyConfigError as e:
+            raise MotionError(f"key pose '{name}': {e}") from None
+        return kc.q
+
+    def _update_object(self) -> None:
+        """Where the object is now (it moves with the gripper that holds it)."""
+        self.checker.set_state(dict(self.q), **self._context())
+        self.T_obj = self.checker.T_world_object.copy()
+
+    def grip(self, arm: str, T_world_grasp: np.ndarray, name: str):
+        self._update_object()
+        T_go = np.linalg.inv(T_world_grasp) @ self.T_obj
+        self.width[arm] = held_width(T_go, self.P_object)
+        self.held = Held(arm, T_go)
+        self.phases.append(
+            Phase(name=name, kind="grip", arms=(arm,), width=self.width[arm], force=self.grip_force)
+        )
+
+    def _release_width(self, arm: str) -> float:
+        """Open just past the held width: enough to let go, clear of the other gripper."""
+        return float(min(self.open_w, self.width[arm] + self.cfg.release_clearance))
+
+    def release(self, arm: str, name: str):
+        self._update_object()
+        if self.held is not None and self.held.arm == arm:
+            self.held = None
+        w = self._release_width(arm)
+        self.width[arm] = w
+        self.phases.append(Phase(name=name, kind="release", arms=(arm,), width=w))
+
+    def handover_release(self, arm_from: str, arm_to: str, T_to: np.ndarray, name: str):
+        """arm_to grips the object where it is; arm_from lets go."""
+        self.grip(arm_to, T_to, f"{arm_to} grip (regrasp)")
+        w = self._release_width(arm_from)
+        self.width[arm_from] = w
+        self.phases.append(Phase(name=name, kind="release", arms=(arm_from,), width=w))
+
+    def parallel(self, first: tuple, second: tuple, name: str) -> None:
+        """Two moves (arm, q_goal, name) of different arms, together when collision-free."""
+        (a1, g1, n1), (a2, g2, n2) = first, second
+        q_before = dict(self.q)
+        tr1 = self.move(a1, g1, n1)
+        self.q[a1] = tr1.q[-1].copy()
+        tr2 = self.move(a2, g2, n2)
+        self.q = dict(q_before)
+        if self.cfg.parallel and self._together_free(a1, tr1, a2, tr2):
+            self._add_motion("move", name, {a1: tr1, a2: tr2})
+        else:
+            self._add_motion("move", n1, {a1: tr1})
+            self._add_motion("move", n2, {a2: tr2})
+
+    def _together_free(self, a1, tr1, a2, tr2) -> bool:
+        n = max(len(tr1.t), len(tr2.t))
+        ctx = self._context()
+        for i in range(n):
+            q = {a1: tr1.q[min(i, len(tr1.t) - 1)], a2: tr2.q[min(i, len(tr2.t) - 1)]}
+            self.checker.set_state(q, **ctx)
+            if self.checker.collides():
+                return False
+        return True
+
+    # --- the sequence --------------------------------------------------------------------
+    def plan(self, key: KeyPoses) -> MotionResult:
+        t0 = time.perf_counter()
+        self._reset_state()
+        H, R, c = self.H, self.R, self.cfg
+        q_start = {a: q.copy() for a, q in self.q.items()}
+        T_prepick = _offset(key.pk, back=c.pregrasp_offset)
+        T_lift = _offset(key.pk, up=c.lift_height)
+        T_prerg = _offset(key.rg, back=c.pregrasp_offset)
+        T_ho_retreat = _offset(key.ho, back=c.retreat_offset)
+        T_prepl = _offset(key.pl, up=c.pregrasp_offset)
+        T_pl_retreat = _offset(key.pl, back=c.retreat_offset)
+        keys: dict[str, dict[str, np.ndarray]] = {}
+        # pick
+        q_pk = self.key_config(H, key.pk, "pk")
+        keys["pk"] = {H: q_pk}
+        q_prepick = self.key_config(H, T_prepick, "pre-pick")
+        self._add_motion("move", f"{H} home -> pre-pick", {H: self.move(H, q_prepick, "pre-pick")})
+        self.cartesian(H, T_prepick, key.pk, "approach", f"{H} approach pick")
+        self.grip(H, key.pk, f"{H} grip (pick)")
+        self.cartesian(H, key.pk, T_lift, "lift", f"{H} lift")
+        # handover: H to HO while R goes to pre-regrasp
+        self.q_save = dict(self.q)
+        q_ho = self.key_config(H, key.ho, "ho")
+        self.q[H] = q_ho
+        q_prerg = self.key_config(R, T_prerg, "pre-regrasp")
+        q_rg = self.key_config(R, key.rg, "rg")
+        self.q = self.q_save
+        keys["ho"] = {H: q_ho}
+        keys["rg"] = {R: q_rg}
+        self.parallel((H, q_ho, f"{H} lift -> handover"), (R, q_prerg, f"{R} home -> pre-regrasp"),
+                      "both arms to the handover")  # fmt: skip
+        self.cartesian(R, T_prerg, key.rg, "approach", f"{R} approach regrasp")
+        self.handover_release(H, R, key.rg, f"{H} release (handover)")
+        self.cartesian(H, key.ho, T_ho_retreat, "retreat", f"{H} retreat")
+        # place: H home while R to pre-place
+        q_prepl = self.key_config(R, T_prepl, "pre-place")
+        self.parallel(
+            (H, self.scene.cell.home(H), f"{H} -> home"),
+            (R, q_prepl, f"{R} regrasp -> pre-place"),
+            f"{H} home, {R} to pre-place",
+        )
+        self.cartesian(R, T_prepl, key.pl, "approach", f"{R} approach place")
+        keys["pl"] = {R: self.q[R].copy()}
+        self.release(R, f"{R} release (place)")
+        self.cartesian(R, key.pl, T_pl_retreat, "retreat", f"{R} retreat")
+        self._add_motion(
+            "move", f"{R} -> home", {R: self.move(R, self.scene.cell.home(R), "R home")}
+        )
+        return MotionResult(self.phases, keys, q_start, self.planners, time.perf_counter() - t0)
