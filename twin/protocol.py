@@ -31,10 +31,10 @@ SERVO_END = 1 << 0  #: servo flag: last setpoint of the session (apply it, then 
 SERVO_FMT = struct.Struct("<BBHIQd6d6d")
 #: state: version u8, type u8, mode u16, faults u32, state_seq u64, t f64,
 #: applied_seq u64, applied_t f64, q 6*f64, qd 6*f64, gripper_width f64,
-#: gripper_flags u32, gripper_cmd_id u32, dropped u32, received u32
-STATE_FMT = struct.Struct("<BBHIQdQd6d6ddIIII")
+#: gripper_flags u32, gripper_cmd_id u32, dropped u32, received u32, session u32, reserved u32
+STATE_FMT = struct.Struct("<BBHIQdQd6d6ddIIIIII")
 SERVO_SIZE = SERVO_FMT.size  # 120
-STATE_SIZE = STATE_FMT.size  # 160
+STATE_SIZE = STATE_FMT.size  # 168
 
 
 class Fault(enum.IntFlag):
@@ -213,6 +213,7 @@ class State:
     gripper_cmd_id: int = 0  #: id of the last accepted gripper command
     dropped: int = 0  #: messages dropped as invalid since the robot side started
     received: int = 0  #: servo messages received since the robot side started
+    session: int = 0  #: executor session the robot side is in (0: none yet)
 
 
 def encode_state(s: State) -> bytes:
@@ -232,6 +233,8 @@ def encode_state(s: State) -> bytes:
         s.gripper_cmd_id,
         s.dropped & 0xFFFFFFFF,
         s.received & 0xFFFFFFFF,
+        s.session,
+        0,
     )
 
 
@@ -252,6 +255,7 @@ def decode_state(buf: bytes) -> State:
         gripper_cmd_id=v[22],
         dropped=v[23],
         received=v[24],
+        session=v[25],
     )
     if not (math.isfinite(s.t) and np.all(np.isfinite(s.q)) and math.isfinite(s.gripper_width)):
         raise ProtocolError(Fault.NOT_FINITE, "state: non-finite t, q or gripper width")

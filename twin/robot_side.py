@@ -11,8 +11,8 @@ owner runs the loop: `run_realtime` below for one or more arms paced at 500 Hz, 
 (the twin's lockstep) using `next_setpoint`, `apply`, `check_timeout`, `service_gripper`
 and `publish`.
 
-Sessions: every setpoint carries the executor's session id. A setpoint with a new id while
-the executor is alive starts a new session (faults cleared, seq restarts, its first q must
+Sessions: every setpoint carries the executor's session id. A setpoint with a new id
+starts a new session (faults cleared, seq restarts, its first q must
 be within `Limits.start_tol` of the measured q). After a hold (executor gone, setpoints
 stopped) the session never resumes: setpoints of that session are dropped until a new one.
 """
@@ -61,7 +61,8 @@ class ArmBackend(Protocol):
 @dataclass
 class Counters:
     received: int = 0  #: servo messages received
-    dropped: int = 0  #: messages dropped as invalid (or stale-session)
+    dropped: int = 0  #: messages dropped as invalid
+    ignored: int = 0  #: valid setpoints of a session that is over (held or ended)
     applied: int = 0  #: setpoints applied
     superseded: int = 0  #: valid setpoints replaced by a newer one before they were applied
     dropped_by_fault: collections.Counter | None = None
@@ -139,12 +140,12 @@ class ArmServer:
             try:
                 sp = P.decode_servo(buf)
                 if sp.session != self.session_id:
-                    if sp.session in self._closed_sessions or not self.executor_alive:
-                        self.counters.dropped += 1  # a held session never resumes
+                    if sp.session in self._closed_sessions:
+                        self.counters.ignored += 1  # a held session never resumes
                         return
                     self._start_session(sp.session)
                 if self.mode != P.Mode.TRACKING:
-                    self.counters.dropped += 1
+                    self.counters.ignored += 1
                     return
                 q_prev = self._q_meas if self._last_q is None else self._last_q
                 P.check_setpoint(sp, self.limits, q_prev, self._last_t, self._last_seq)
@@ -274,6 +275,7 @@ class ArmServer:
             gripper_cmd_id=self.gripper_cmd_id,
             dropped=c.dropped,
             received=c.received,
+            session=self.session_id or 0,
         )
         self._pub.put(P.encode_state(s))
         return r

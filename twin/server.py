@@ -156,7 +156,11 @@ class TwinServer:
         tw = self.twin
         a = tw.scene.object_qpos
         q = tw.data.qpos
-        poses = {"object": (q[a : a + 3], q[a + 3 : a + 7])}
+        tb = tw.scene.target_body
+        poses = {
+            "object": (q[a : a + 3], q[a + 3 : a + 7]),
+            "target": (tw.data.xpos[tb], tw.data.xquat[tb]),
+        }
         self._objects_pub.put(P.encode_objects(tw.time, poses))
 
     def _publish(self) -> None:
@@ -272,6 +276,6 @@ def _serve(args) -> int:
     finally:
         server.close()
         a = server.arms
-        d = {k: v.counters.dropped for k, v in a.items()}
+        d = {k: (v.counters.dropped, v.last_error) for k, v in a.items()}
         print(f"twin stopped after {server.steps} steps; dropped {d}", file=sys.stderr, flush=True)
     return 0

@@ -49,15 +49,16 @@ def test_state_round_trip_and_layout():
         gripper_cmd_id=4,
         dropped=3,
         received=1000,
+        session=77,
     )
     buf = P.encode_state(s)
-    assert len(buf) == P.STATE_SIZE == 160
+    assert len(buf) == P.STATE_SIZE == 168
     assert struct.unpack_from("<Q", buf, 24)[0] == 98
     assert struct.unpack_from("<6d", buf, 40) == tuple(Q0)
     assert struct.unpack_from("<d", buf, 136)[0] == 0.042
-    assert struct.unpack_from("<4I", buf, 144) == (int(s.gripper_flags), 4, 3, 1000)
+    assert struct.unpack_from("<6I", buf, 144) == (int(s.gripper_flags), 4, 3, 1000, 77, 0)
     b = P.decode_state(buf)
-    assert (b.state_seq, b.applied_seq, b.dropped, b.received) == (99, 98, 3, 1000)
+    assert (b.state_seq, b.applied_seq, b.dropped, b.received, b.session) == (99, 98, 3, 1000, 77)
     assert (b.t, b.applied_t, b.gripper_cmd_id) == (3.5, 3.498, 4)
     np.testing.assert_array_equal(b.q, Q0)
     assert b.mode == P.Mode.TRACKING and b.faults == s.faults and b.gripper_width == 0.042

@@ -1,0 +1,101 @@
+"""Executor command line.
+
+python -m executor run plan.json [--connect ENDPOINT] [--prefix bicell] [--rrd out.rrd]
+python -m executor sim TASK --plan plan.json [--lockstep] [--out runs/<task>-<stamp>]
+
+Exit codes: 0 completed, 1 aborted during execution, 2 bad input (plan, task),
+3 refused to start (no robot, wrong start configuration).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from twin.zenoh_cfg import DEFAULT_ENDPOINT
+
+EXIT_OK, EXIT_ABORT, EXIT_INPUT, EXIT_REFUSED = 0, 1, 2, 3
+
+
+def _add_exec_args(p) -> None:
+    p.add_argument("--prefix", default="bicell", help="Zenoh key prefix (default bicell)")
+    p.add_argument("--track-err", type=float, default=0.05, help="[rad] abort threshold")
+    p.add_argument("--stale-ms", type=float, default=50.0, help="[ms] realtime state age limit")
+    p.add_argument("--summary", default=None, help="write the run summary JSON here")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def _config(args):
+    from executor.run import ExecConfig
+
+    return ExecConfig(
+        track_err_max=args.track_err,
+        stale_s=args.stale_ms / 1000.0,
+        progress_every=0.0 if args.quiet else 2.0,
+    )
+
+
+def _run(args) -> int:
+    from executor.session import run_plan_file
+
+    return run_plan_file(
+        args.plan,
+        connect=args.connect,
+        prefix=args.prefix,
+        cfg=_config(args),
+        rrd=args.rrd,
+        summary_path=args.summary,
+        zenoh_config=args.zenoh_config,
+    )
+
+
+def _sim(args) -> int:
+    from executor.sim import run_sim
+
+    return run_sim(
+        args.task,
+        plan_path=args.plan,
+        lockstep=args.lockstep,
+        out=args.out,
+        cfg=_config(args),
+        prefix=args.prefix,
+        summary_path=args.summary,
+    )
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m executor", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="stream a plan to the robots (twin server or UR bridges)")
+    r.add_argument("plan", help="plan.json written by the planner")
+    r.add_argument("--connect", action="append", default=None, help=f"default {DEFAULT_ENDPOINT}")
+    r.add_argument("--rrd", default=None, help="write a Rerun recording here")
+    r.add_argument("--zenoh-config", default=None, help="Zenoh JSON5 file (auth, ACL)")
+    _add_exec_args(r)
+    r.set_defaults(fn=_run)
+    s = sub.add_parser("sim", help="start the twin, execute a plan on it, write a run folder")
+    s.add_argument("task", help="built-in task name or task file path")
+    s.add_argument("--plan", required=True, help="plan.json to execute")
+    s.add_argument("--lockstep", action="store_true", help="lockstep twin (faster than real time)")
+    s.add_argument("--out", default=None, help="run folder (default runs/<task>-<stamp>)")
+    _add_exec_args(s)
+    s.set_defaults(fn=_sim)
+    args = p.parse_args(argv)
+    if getattr(args, "connect", None) is None and args.cmd == "run":
+        args.connect = [DEFAULT_ENDPOINT]
+    try:
+        return args.fn(args)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+def write_summary(path, summary: dict) -> None:
+    if path:
+        with open(path, "w") as f:
+            json.dump(summary, f, indent=1)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,85 @@
+"""Run metrics (DESIGN.md section 9) from an execution result and its plan."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from executor.run import Result
+from planner.plan import Plan
+from twin.cell import pose_to_T
+
+POS_TOL_M = 0.02  #: Exec %: the object ends within 2 cm ...
+ANGLE_TOL_DEG = 15.0  #: ... and 15 deg of the target
+
+
+def pose_error(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:
+    """(position error [m], angle error [deg]) between two (4, 4) poses."""
+    dR = T_a[:3, :3].T @ T_b[:3, :3]
+    ang = np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1.0, 1.0)))
+    return float(np.linalg.norm(T_a[:3, 3] - T_b[:3, 3])), float(ang)
+
+
+def goal_pose(plan: Plan, res: Result) -> tuple[np.ndarray | None, str]:
+    """The object's goal: the plan's `settings.object_goal` (scripted plans) or the task
+    target the twin reports on world/objects."""
+    g = plan.settings.get("object_goal") if isinstance(plan.settings, dict) else None
+    if g is not None:
+        return np.asarray(g, float), "plan settings.object_goal"
+    if res.target is not None:
+        return pose_to_T(*res.target), "task target"
+    return None, "unknown (no world/objects from the robot side)"
+
+
+def run_metrics(plan: Plan, res: Result) -> dict:
+    """metrics.json: the plan's own metrics plus final_pos_err_m, final_angle_err_deg,
+    dropped, exec_success, and execution figures."""
+    m = dict(plan.metrics) if isinstance(plan.metrics, dict) else {}
+    goal, goal_src = goal_pose(plan, res)
+    pos_err = ang_err = None
+    if goal is not None and res.object_final is not None:
+        pos_err, ang_err = pose_error(pose_to_T(*res.object_final), goal)
+    success = bool(
+        res.ok
+        and not res.object_dropped
+        and pos_err is not None
+        and pos_err <= POS_TOL_M
+        and ang_err <= ANGLE_TOL_DEG
+    )
+    lat = [x for v in res.latency_s.values() for x in v]
+    m.update(
+        final_pos_err_m=pos_err,
+        final_angle_err_deg=ang_err,
+        goal=goal_src,
+        dropped=bool(res.object_dropped),
+        exec_success=success,
+        exec_pct=100.0 if success else 0.0,
+        completed=res.ok,
+        reason=res.reason,
+        clock=res.clock,
+        stream_time_s=res.stream_time_s,
+        wall_time_s=res.wall_time_s,
+        max_track_err_rad=res.max_track_err_rad,
+        dropped_messages=res.dropped_messages,
+        robot_faults=res.faults,
+        latency_p50_ms=float(np.median(lat) * 1000) if lat else None,
+    )
+    return m
+
+
+def summary_lines(m: dict) -> list[str]:
+    head = "completed" if m["completed"] else f"ABORTED: {m['reason']}"
+    err = ", ".join(f"{a} {e * 1000:.1f} mrad" for a, e in m["max_track_err_rad"].items())
+    lines = [
+        f"{head}",
+        f"  {m['stream_time_s']:.2f} s streamed in {m['wall_time_s']:.2f} s wall ({m['clock']}); "
+        f"max tracking error {err}; invalid messages dropped by the robots "
+        f"{m['dropped_messages']}",
+    ]
+    if m["final_pos_err_m"] is not None:
+        lines.append(
+            f"  object: {m['final_pos_err_m'] * 1000:.1f} mm and "
+            f"{m['final_angle_err_deg']:.1f} deg from the goal ({m['goal']}); "
+            f"dropped: {'yes' if m['dropped'] else 'no'}; "
+            f"exec_success: {'yes' if m['exec_success'] else 'no'}"
+        )
+    return lines
