@@ -166,6 +166,8 @@ class Recorder:
         self.rows: list[tuple] = []
         self.closed = False
         self._log_plan()
+        for c in (plan.scores or {}).get("candidates", []) if isinstance(plan.scores, dict) else []:
+            log_candidates(self.rec, c.get("step", 0), c["T_world_grasp"], c.get("energies"))
 
     # --- static plan content ----------------------------------------------------------------
     def _log_plan(self) -> None:

@@ -231,12 +231,11 @@ class _Stream:
 
     def hold(self) -> None:
         """The final setpoint: the last commanded q, flagged END (the robot holds there)."""
-        self.k += 1
+        k = self.k + 1
         for a in self.arms:
             if self.link.arms[a].alive:
-                self.link.send_servo(
-                    a, self.k, self.t0_robot[a] + self.k * DT, self.q_cmd[a], np.zeros(6), end=True
-                )
+                t = self.t0_robot[a] + k * DT
+                self.link.send_servo(a, k, t, self.q_cmd[a], np.zeros(6), end=True)
 
 
 def _snapshot_names(plan: Plan) -> dict[int, str]:

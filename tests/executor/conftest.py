@@ -70,3 +70,77 @@ def cup_plan_path(tmp_path_factory):
     path = tmp_path_factory.mktemp("plan") / "plan.json"
     build_cup_plan(path)
     return path
+
+
+class RawClient:
+    """A bare protocol client for tests: sends hand-made messages, keeps the latest states."""
+
+    def __init__(self, endpoint: str, prefix: str = "bicell"):
+        import threading
+
+        from twin import protocol as P
+        from twin.zenoh_cfg import open_session
+
+        self.P, self.prefix = P, prefix
+        self.session = open_session(connect=[endpoint], connect_timeout_ms=5000)
+        self.states = {}
+        self.cv = threading.Condition()
+        self.subs = [
+            self.session.declare_subscriber(
+                P.key(prefix, a, "state"), lambda s, a=a: self._on_state(a, s)
+            )
+            for a in ("left", "right")
+        ]
+        self.token = None
+
+    def _on_state(self, arm, sample):
+        with self.cv:
+            self.states[arm] = self.P.decode_state(sample.payload.to_bytes())
+            self.cv.notify_all()
+
+    def wait(self, pred, timeout=10.0) -> bool:
+        deadline = time.monotonic() + timeout
+        with self.cv:
+            while not pred():
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self.cv.wait(min(left, 0.01))
+        return True
+
+    def state(self, arm="left"):
+        assert self.wait(lambda: arm in self.states), "no state from the twin"
+        with self.cv:
+            return self.states[arm]
+
+    def declare_executor(self):
+        self.token = self.session.liveliness().declare_token(self.P.executor_alive_key(self.prefix))
+
+    def put_servo(self, arm, buf: bytes):
+        self.session.put(self.P.key(self.prefix, arm, "servo"), buf)
+
+    def servo(self, arm, session, seq, t, q, qd=None):
+        import numpy as np
+
+        qd = np.zeros(6) if qd is None else qd
+        self.put_servo(arm, self.P.encode_servo(self.P.Servo(session, seq, t, np.asarray(q), qd)))
+
+    def close(self):
+        for h in (self.token, *self.subs):
+            if h is not None:
+                h.undeclare()
+        self.session.close()
+
+
+@pytest.fixture
+def raw_client_factory():
+    made = []
+
+    def make(endpoint):
+        c = RawClient(endpoint)
+        made.append(c)
+        return c
+
+    yield make
+    for c in made:
+        c.close()

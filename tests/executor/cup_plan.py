@@ -126,6 +126,8 @@ def build_cup_plan(path, shift=(0.12, 0.0, 0.0), speed: float = 0.4) -> Plan:
         settings={"planner": "scripted test plan", "object_goal": T_goal.tolist()},
         key_poses={"pk": G, "pl": place},
         key_configs={"pk": {"left": phases[1].q["left"][-1]}},
+        # a stand-in for the planner's candidates, so the recording path is exercised
+        scores={"candidates": [{"step": 0, "T_world_grasp": [G.tolist()], "energies": {"e": 1}}]},
         q_start=home,
         phases=phases,
     )

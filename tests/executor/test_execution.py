@@ -1,0 +1,224 @@
+"""The executor against the twin server, both real processes over Zenoh on loopback."""
+
+import json
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from conftest import REPO, TwinProcess
+
+from planner.plan import read_plan, write_plan
+
+EXEC = [sys.executable, "-m", "executor"]
+
+
+def _entities(rrd) -> dict:
+    from rerun.chunk import RrdReader
+
+    out = {}
+    for c in RrdReader(str(rrd)).stream().to_chunks():
+        out[c.entity_path] = out.get(c.entity_path, 0) + c.num_rows
+    return out
+
+
+def _measured_rows(rrd, arm="left") -> np.ndarray:
+    from rerun.chunk import RrdReader
+
+    qs = []
+    for c in RrdReader(str(rrd)).stream().to_chunks():
+        if c.entity_path == f"/joints/{arm}/measured":
+            rb = c.to_record_batch()
+            qs += rb.column("Scalars:scalars").to_pylist()
+    return np.array(qs)
+
+
+def test_cup_plan_lockstep_end_to_end(cup_plan_path, twin_lockstep, tmp_path):
+    rrd, summ = tmp_path / "rec.rrd", tmp_path / "summary.json"
+    cmd = EXEC + ["run", str(cup_plan_path), "--connect", twin_lockstep.endpoint]
+    cmd += ["--rrd", str(rrd), "--summary", str(summ), "--quiet"]
+    p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=180)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "completed" in p.stdout
+    m = json.loads(summ.read_text())
+    assert m["clock"] == "lockstep" and m["completed"] and not m["dropped"]
+    assert m["final_pos_err_m"] < 0.02 and m["final_angle_err_deg"] < 15.0, m
+    assert m["exec_success"] is True
+    assert m["dropped_messages"] == {"left": 0, "right": 0}
+    plan = read_plan(cup_plan_path)
+    goal = np.array(plan.settings["object_goal"])
+    T0 = read_plan(cup_plan_path).key_poses["pk"]  # the cup was picked ~12 cm from the goal
+    assert np.linalg.norm(goal[:2, 3] - T0[:2, 3]) > 0.1
+    ents = _entities(rrd)
+    expected = [
+        "/world/static/table_1",
+        "/world/target",
+        "/world/bodies/object",
+        "/world/bodies/left.wrist_3_link",
+        "/world/bodies/right.gripper.finger_left",
+        "/world/plan/left/tcp",
+        "/planner/candidates",
+        "/planner/energies/e",
+        "/events",
+    ]
+    for a in ("left", "right"):
+        expected += [f"/joints/{a}/{k}" for k in ("planned", "commanded", "measured")]
+        expected += [f"/tracking/{a}/error", f"/gripper/{a}/width"]
+    missing = [e for e in expected if e not in ents]
+    assert not missing, f"missing {missing}; have {sorted(ents)[:40]}"
+    assert ents["/joints/left/measured"] == m["ticks"]
+    assert ents["/world/bodies/object"] >= m["ticks"] // 10 - 2
+    q = _measured_rows(rrd)
+    np.testing.assert_allclose(q[-1], plan.q_end()["left"], atol=0.01)
+
+
+def test_refuses_wrong_start(cup_plan_path, twin_lockstep, tmp_path):
+    plan = read_plan(cup_plan_path)
+    plan.q_start["left"] = plan.q_start["left"] + np.array([0, 0, 0, 0, 0, 0.05])
+    plan.phases = plan.phases[:1]
+    plan.phases[0].q["left"] = plan.phases[0].q["left"] + np.array([0, 0, 0, 0, 0, 0.05])
+    path = write_plan(plan, tmp_path / "shifted.json")
+    cmd = EXEC + ["run", str(path), "--connect", twin_lockstep.endpoint, "--quiet"]
+    p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 3, p.stdout + p.stderr
+    assert "refusing to start: 'left' is 0.05" in p.stderr
+
+
+def test_no_robot_is_a_clear_error(cup_plan_path):
+    from conftest import free_port
+
+    cmd = EXEC + ["run", str(cup_plan_path), "--connect", f"tcp/127.0.0.1:{free_port()}"]
+    p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert p.returncode == 3
+    assert "cannot reach the robot side" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_twin_killed_mid_run_aborts_fast(cup_plan_path, tmp_path):
+    twin = TwinProcess(lockstep=True)
+    rrd, summ = tmp_path / "rec.rrd", tmp_path / "summary.json"
+    cmd = EXEC + ["run", str(cup_plan_path), "--connect", twin.endpoint]
+    cmd += ["--rrd", str(rrd), "--summary", str(summ)]
+    ex = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    watchdog = threading.Timer(150, ex.kill)
+    watchdog.start()
+    try:
+        t_kill = None
+        for line in ex.stderr:  # progress lines come every 2 s of stream time
+            if "[" in line and "%]" in line:
+                t_kill = twin.kill()
+                break
+        assert t_kill is not None, "the executor never showed progress"
+        err = ex.stderr.read()
+        rc = ex.wait(60)
+    finally:
+        watchdog.cancel()
+        twin.stop()
+    assert rc == 1, err
+    assert "ABORTED: robot 'left' vanished" in err or "ABORTED: robot 'right' vanished" in err
+    m = json.loads(summ.read_text())
+    latency = m["abort_wall"] - t_kill
+    assert 0 <= latency < 0.1, f"abort {latency * 1000:.1f} ms after the twin died"
+    assert not m["completed"]
+    # the recording is complete: footer written, rows up to the abort
+    from rerun.chunk import RrdReader
+
+    RrdReader(str(rrd)).store()  # raises on a file without footer
+    ents = _entities(rrd)
+    assert ents["/joints/left/measured"] == m["ticks"] > 0
+    assert ents["/events"] >= 2  # start and the abort
+
+
+@pytest.mark.parametrize("lockstep", [False])
+def test_twin_holds_when_setpoints_stop(raw_client_factory, lockstep):
+    from twin import protocol as P
+
+    twin = TwinProcess(lockstep=lockstep, extra=["--setpoint-timeout", "0.1"])
+    try:
+        c = raw_client_factory(twin.endpoint)
+        c.declare_executor()
+        s0 = c.state("left")
+        q = s0.q.copy()
+        t = s0.t
+        for k in range(1, 151):  # 0.3 s of a slow pan move at 0.5 rad/s
+            q[0] += 0.5 * 0.002
+            c.servo("left", 11, k, t + k * 0.002, q, np.r_[0.5, np.zeros(5)])
+            time.sleep(0.002)
+        assert c.wait(lambda: c.states["left"].mode == P.Mode.HOLD, 5.0), c.states["left"]
+        s1 = c.state("left")
+        assert s1.faults & P.Fault.SETPOINT_TIMEOUT and s1.session == 11
+        time.sleep(0.3)  # settle (the last setpoint carried 0.5 rad/s feed-forward)
+        s2 = c.state("left")
+        time.sleep(0.3)
+        s3 = c.state("left")
+        assert s3.t > s2.t + 0.1  # still simulating
+        assert np.max(np.abs(s3.q - s2.q)) < 2e-3, "moved while holding"
+        assert abs(s3.q[0] - q[0]) < 0.01, "did not hold at the last setpoint"
+        # the held session never resumes
+        c.servo("left", 11, 1000, s2.t, s2.q)
+        time.sleep(0.1)
+        assert c.state("left").mode == P.Mode.HOLD
+        # a new session that loses the executor's liveliness holds as well
+        s = c.state("left")
+        q, t = s.q.copy(), s.t
+        for k in range(1, 50):
+            c.servo("left", 12, k, t + k * 0.002, q)
+            time.sleep(0.002)
+        assert c.wait(lambda: c.states["left"].session == 12 and c.states["left"].mode == 1)
+        c.token.undeclare()
+        c.token = None
+        for k in range(50, 100):
+            q[0] += 0.001
+            c.servo("left", 12, k, t + k * 0.002, q)
+            time.sleep(0.002)
+        assert c.wait(lambda: c.states["left"].faults & P.Fault.EXECUTOR_LOST, 5.0)
+        s3 = c.state("left")
+        assert s3.mode == P.Mode.HOLD and s3.applied_seq < 99
+    finally:
+        twin.stop()
+
+
+def test_malformed_messages_are_dropped_and_counted(raw_client_factory):
+    import struct
+
+    from twin import protocol as P
+
+    twin = TwinProcess(lockstep=False, extra=["--setpoint-timeout", "5"])
+    try:
+        c = raw_client_factory(twin.endpoint)
+        c.declare_executor()
+        s0 = c.state("left")
+        q0, t = s0.q.copy(), s0.t
+        c.servo("left", 21, 1, t + 0.002, q0)  # a valid start
+        assert c.wait(lambda: c.states["left"].applied_seq == 1 and c.states["left"].session == 21)
+        good = P.encode_servo(P.Servo(21, 2, t + 0.004, q0, np.zeros(6)))
+        nan = bytearray(good)
+        struct.pack_into("<d", nan, 24 + 8, float("nan"))
+        q_lim = q0.copy()
+        q_lim[2] = 3.5  # beyond the elbow's +-pi
+        q_step = q0.copy()
+        q_step[0] += 0.1  # 0.1 rad in 2 ms: 25 rad/s
+        bad = [
+            (good[:-4], P.Fault.BAD_SIZE),
+            (bytes([9]) + good[1:], P.Fault.BAD_VERSION),
+            (bytes(nan), P.Fault.NOT_FINITE),
+            (P.encode_servo(P.Servo(21, 2, t + 0.004, q_lim, np.zeros(6))), P.Fault.JOINT_LIMIT),
+            (P.encode_servo(P.Servo(21, 2, t + 0.004, q_step, np.zeros(6))), P.Fault.STEP_TOO_BIG),
+        ]
+        for buf, _ in bad:
+            c.put_servo("left", buf)
+        c.session.put("bicell/left/gripper", b'{"v": 1, "id": 1, "cmd": "open", "width": 7}')
+        assert c.wait(lambda: c.states["left"].dropped == 6, 5.0), c.states["left"]
+        s = c.state("left")
+        for _, fault in bad:
+            assert s.faults & fault, P.describe_faults(s.faults)
+        assert s.faults & P.Fault.BAD_GRIPPER
+        assert s.applied_seq == 1, "an invalid setpoint was applied"
+        time.sleep(0.2)
+        s = c.state("left")
+        assert np.max(np.abs(s.q - q0)) < 2e-3 and s.gripper_width > 0.1
+        assert c.state("right").dropped == 0
+    finally:
+        out = twin.stop()
+    assert "dropped" in out
