@@ -222,3 +222,28 @@ def test_malformed_messages_are_dropped_and_counted(raw_client_factory):
     finally:
         out = twin.stop()
     assert "dropped" in out
+
+
+def test_sim_writes_a_run_folder(cup_plan_path, tmp_path):
+    out = tmp_path / "run"
+    cmd = EXEC + ["sim", "cup", "--plan", str(cup_plan_path), "--lockstep", "--out", str(out)]
+    p = subprocess.run(cmd + ["--quiet"], cwd=REPO, capture_output=True, text=True, timeout=240)
+    assert p.returncode == 0, p.stdout + p.stderr
+    for f in ("plan.json", "plan.npz", "recording.rrd", "metrics.json", "twin.log"):
+        assert (out / f).is_file(), f
+    m = json.loads((out / "metrics.json").read_text())
+    for k in ("final_pos_err_m", "final_angle_err_deg", "dropped", "exec_success"):
+        assert k in m
+    assert m["exec_success"] is True
+    assert read_plan(out / "plan.json").duration == read_plan(cup_plan_path).duration
+    shots = sorted(x.name for x in (out / "snapshots").glob("*.png"))
+    assert shots == ["pick.png", "place.png"]  # this plan has no handover
+    assert (out / "snapshots" / "pick.png").read_bytes()[:4] == b"\x89PNG"
+    assert "twin stopped" in (out / "twin.log").read_text()  # the child was shut down
+
+
+def test_sim_refuses_a_bad_plan(tmp_path):
+    (tmp_path / "plan.json").write_text("{")
+    cmd = EXEC + ["sim", "cup", "--plan", str(tmp_path / "plan.json")]
+    p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "not valid JSON" in p.stderr and "Traceback" not in p.stderr
