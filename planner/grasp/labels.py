@@ -118,6 +118,24 @@ class GraspLabeler:
                 reason[i] = REASONS.index("collision")
         return GraspLabels(ok=reason == 0, **res)
 
+    def penetration_miss(self, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Fast geometric check (G,) bool pair for grasps T (G, 4, 4).
+
+        penetrates: the gripper at the pre-grasp opening, or (pads excepted) closed on the
+        object, intersects it, or the object does not fit the stroke. misses: a pad closes on
+        nothing (no material between the pads).
+        """
+        T = np.asarray(T, float).reshape(-1, 4, 4)
+        res = [self._lines(T[i : i + 48]) for i in range(0, len(T), 48)]
+        reason = np.concatenate([r["reason"] for r in res])
+        w_pre = np.concatenate([r["width_pre"] for r in res])
+        w_c = np.concatenate([r["width_contact"] for r in res])
+        miss = reason == REASONS.index("miss")
+        pen = reason == REASONS.index("too_wide")
+        for i in np.flatnonzero(~miss & ~pen):
+            pen[i] = self._collides(T[i], w_pre[i], w_c[i], sweep=False)
+        return pen, miss
+
     # -- line test -----------------------------------------------------------------------
     def _lines(self, T: np.ndarray) -> dict:
         cfg, geo, xb = self.cfg, self.geo, self.xb
@@ -192,11 +210,12 @@ class GraspLabeler:
         }
 
     # -- exact collision (MuJoCo) --------------------------------------------------------
-    def _collides(self, T: np.ndarray, w_pre: float, w_contact: float) -> bool:
+    def _collides(self, T: np.ndarray, w_pre: float, w_contact: float, sweep: bool = True) -> bool:
         if self.scene is None:
             self.scene = build_scene(self.obj)
         sc = self.scene
-        for w in (w_pre, *np.linspace(w_contact + 0.004, w_pre, 3)):
+        widths = (w_pre, *np.linspace(w_contact + 0.004, w_pre, 3)) if sweep else (w_pre,)
+        for w in widths:
             sc.set_grasp(T, min(w, w_pre))
             _, dist = sc.contacts()
             if (dist < -0.0005).any():

@@ -1,0 +1,211 @@
+"""`make grasp-bench`: the grasp prior on held-out instances -> results/grasp_bench.{json,md}.
+
+Per held-out object: sample 200 grasps and score them (timed, one torch thread); physics
+check (grasp.physics) of the top-50 by confidence and of 50 random others; coverage of the
+object's geometric positives by the 200 samples (2 cm, 20 deg); discriminator AUROC against
+the geometric labels of the held-out labelled set plus the samples, and against physics on
+the physics-checked samples.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import sys
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .data import DataConfig, generate, objects
+from .labels import GraspLabeler
+from .metrics import auroc, coverage
+from .objects import GraspObject, from_trimesh_parts
+from .physics import PhysicsChecker
+from .prior import Discriminator, GraspPrior
+
+RESULTS = Path(__file__).resolve().parents[2] / "results"
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, torch threads {torch.get_num_threads()}, {platform.system()}"
+
+
+def eval_object(prior, disc, obj: GraspObject, cloud, ref_T, lab_T, lab_y, n, seed, rng):
+    """Metrics for one object; ref_T are its geometric positives (coverage reference)."""
+    prior.sample(cloud, n, seed)  # warm-up
+    t0 = time.perf_counter()
+    T = prior.sample(cloud, n, seed)
+    conf = disc.score(cloud, T)
+    dt = time.perf_counter() - t0
+    labeler = GraspLabeler(obj)
+    L = labeler.label(T)
+    order = np.argsort(-conf)
+    top = order[:50]
+    rest = rng.permutation(order[50:])[:50]
+    sel = np.concatenate([top, rest])
+    phys = PhysicsChecker(obj).check(T[sel], L.width_pre[sel])
+    ok = np.array([r.ok for r in phys])
+    out = {
+        "sample_200_s": dt,
+        "top50_physics_precision": float(ok[: len(top)].mean()),
+        "top50_geometric_precision": float(L.ok[top].mean()),
+        "sample_geometric_success": float(L.ok.mean()),
+        "coverage": coverage(ref_T, T) if len(ref_T) else float("nan"),
+        "phys_conf": conf[sel],
+        "phys_ok": ok,
+        "geo_conf": conf,
+        "geo_y": L.ok,
+    }
+    if lab_T is not None:
+        out["lab_conf"] = disc.score(cloud, lab_T)
+        out["lab_y"] = lab_y
+    return out
+
+
+def task_objects(names) -> list[tuple[str, GraspObject, np.ndarray]]:
+    """Built-in task objects from twin.task (convex parts in the body frame) and clouds."""
+    from twin.task import load_task
+
+    out = []
+    for name in names:
+        task = load_task(name)
+        obj = from_trimesh_parts(name, task.object_parts(), task.object_mass)
+        cloud, _ = obj.sample_surface(2048, np.random.default_rng(0))
+        out.append((name, obj, cloud))
+    return out
+
+
+def write_md(res: dict, path: Path) -> None:
+    lines = [
+        "# grasp_bench",
+        "",
+        f"`{res['command']}` on {res['date']}, {res['machine']}.",
+        "",
+        f"Held-out instances: {res['n_objects']} (families as training, unseen seeds). "
+        f"Top-50 physics precision **{res['top50_physics_precision']:.3f}** (goal >= 0.85), "
+        f"coverage **{res['coverage']:.3f}** (goal >= 0.5), AUROC **{res['auroc']:.3f}** "
+        f"(goal >= 0.9), sample+score 200 grasps **{res['sample_200_s']:.3f} s** "
+        f"(goal <= 0.15 s).",
+        "",
+        f"AUROC against physics on the physics-checked samples (top-50 + 50 random others per "
+        f"object, a biased subset): {res['auroc_physics']:.3f}. Geometric-label precision "
+        f"against physics (training subset): {res['label_precision_physics']:.3f}.",
+        "",
+        "| name | n | top50_physics_precision | top50_geometric_precision | "
+        "sample_geometric_success | coverage | auroc | sample_200_s |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in res["rows"]:
+        lines.append(
+            f"| {r['name']} | {r['n']} | {r['top50_physics_precision']:.3f} | "
+            f"{r['top50_geometric_precision']:.3f} | {r['sample_geometric_success']:.3f} | "
+            f"{r['coverage']:.3f} | {r['auroc']:.3f} | {r['sample_200_s']:.3f} |"
+        )
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _agg(name: str, items: list[dict]) -> dict:
+    def cat(k):
+        return np.concatenate([it[k] for it in items if k in it])
+
+    y = np.concatenate([cat("lab_y"), cat("geo_y")]) if any("lab_y" in i for i in items) else None
+    s = np.concatenate([cat("lab_conf"), cat("geo_conf")]) if y is not None else None
+    return {
+        "name": name,
+        "n": len(items),
+        "top50_physics_precision": float(np.mean([i["top50_physics_precision"] for i in items])),
+        "top50_geometric_precision": float(
+            np.mean([i["top50_geometric_precision"] for i in items])
+        ),
+        "sample_geometric_success": float(np.mean([i["sample_geometric_success"] for i in items])),
+        "coverage": float(np.nanmean([i["coverage"] for i in items])),
+        "auroc": auroc(s, y) if y is not None else auroc(cat("geo_conf"), cat("geo_y")),
+        "auroc_physics": auroc(cat("phys_conf"), cat("phys_ok")),
+        "sample_200_s": float(np.median([i["sample_200_s"] for i in items])),
+    }
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n-objects", type=int, default=30, help="held-out instances (>= 20)")
+    ap.add_argument("--n", type=int, default=200, help="grasps sampled per object")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--tasks", default="cup,t_brick,bridge_brick", help="'' to skip")
+    ap.add_argument("--out", type=Path, default=RESULTS / "grasp_bench")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    t0 = time.time()
+    prior, disc = GraspPrior.load(), Discriminator.load()
+    meta = torch.load(Path(__file__).parent / "checkpoints" / "grasp_prior.pt", weights_only=False)[
+        "meta"
+    ]
+    dcfg = DataConfig(**meta["data"])
+    data = generate(dcfg, log=lambda m: print(m, flush=True))
+    _, test_objs = objects(dcfg)
+    rng = np.random.default_rng(args.seed)
+    per = []
+    for k, (rec, obj) in enumerate(list(zip(data["test"], test_objs))[: args.n_objects]):
+        ref = rec["T"][rec["y"] & (rec["kind"] == 0)]
+        r = eval_object(
+            prior, disc, obj, rec["cloud"], ref, rec["T"], rec["y"], args.n, args.seed + k, rng
+        )
+        r["family"] = rec["family"]
+        per.append(r)
+        print(
+            f"[{time.time() - t0:6.0f} s] {obj.name}: top50 phys {r['top50_physics_precision']:.2f}"
+            f" geo {r['top50_geometric_precision']:.2f} cov {r['coverage']:.2f}"
+            f" t {r['sample_200_s']:.3f} s",
+            flush=True,
+        )
+    rows = [_agg("held_out_all", per)]
+    for fam in sorted({p["family"] for p in per}):
+        rows.append(_agg(fam, [p for p in per if p["family"] == fam]))
+    for name, obj, cloud in task_objects([t for t in args.tasks.split(",") if t]):
+        r = eval_object(prior, disc, obj, cloud, np.zeros((0, 4, 4)), None, None, args.n, 0, rng)
+        rows.append(_agg(f"task_{name}", [r]))
+        print(f"task {name}: top50 phys {r['top50_physics_precision']:.2f}", flush=True)
+    allr = rows[0]
+    res = {
+        "command": "python -m planner.grasp.bench " + " ".join(sys.argv[1:]),
+        "date": datetime.now(UTC).isoformat(timespec="seconds"),
+        "machine": machine(),
+        "git": subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True
+        ).stdout.strip(),
+        "n_objects": len(per),
+        "top50_physics_precision": allr["top50_physics_precision"],
+        "coverage": allr["coverage"],
+        "auroc": allr["auroc"],
+        "auroc_physics": allr["auroc_physics"],
+        "sample_200_s": allr["sample_200_s"],
+        "label_precision_physics": meta["label_precision"]["precision"],
+        "goals": {
+            "top50_physics_precision": 0.85,
+            "coverage": 0.5,
+            "auroc": 0.9,
+            "sample_200_s": 0.15,
+        },
+        "rows": rows,
+        "wall_s": round(time.time() - t0, 1),
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.with_suffix(".json").write_text(json.dumps(res, indent=2) + "\n")
+    write_md(res, args.out.with_suffix(".md"))
+    print(f"wrote {args.out}.json/.md in {res['wall_s']} s")
+
+
+if __name__ == "__main__":
+    main()
