@@ -108,9 +108,8 @@ def on_generator_samples(prior: GraspPrior, data, objs, n: int, log) -> None:
         r["T_gen"], r["y_gen"] = T.astype(np.float32), L.ok
         if (k + 1) % 40 == 0:
             acc = np.mean([x["y_gen"].mean() for x in data["train"][: k + 1]])
-            log(
-                f"on-generator: {k + 1} objects, geometric success {acc:.2f}, {time.time() - t0:.0f} s"
-            )
+            el = time.time() - t0
+            log(f"on-generator: {k + 1} objects, geometric success {acc:.2f}, {el:.0f} s")
 
 
 def disc_pools(r: dict) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -140,7 +139,7 @@ def train_discriminator(data, cfg: NetConfig, args, log) -> tuple[GraspDiscrimin
     bce = torch.nn.BCEWithLogitsLoss()
     for it in range(args.disc_iters):
         idx = rng.choice(len(recs), O, replace=len(recs) < O)
-        Ps, Ts, ys = [], [], []
+        Ps, ys = [], []
         for i in idx:
             r = recs[i]
             P = r["cloud"][rng.choice(len(r["cloud"]), cfg.disc_points, replace=False)]
