@@ -83,9 +83,12 @@ class ArmServer:
         gripper_stroke: float = 0.14,
         gripper_max_force: float = 100.0,
         on_setpoint=None,
+        max_backlog: int = 0,
     ):
         """setpoint_timeout: [s] wall time without setpoints after which a streaming arm holds.
-        on_setpoint: called (no arguments) from the Zenoh thread when a setpoint was queued."""
+        on_setpoint: called (no arguments) from the Zenoh thread when a setpoint was queued.
+        max_backlog: realtime policy, see `take_realtime`."""
+        self.max_backlog = max_backlog
         self.arm, self.backend, self.limits, self.prefix = arm, backend, limits, prefix
         self.setpoint_timeout = setpoint_timeout
         self._stroke, self._max_force = gripper_stroke, gripper_max_force
@@ -110,6 +113,7 @@ class ArmServer:
         self.last_error = ""
         self._hold_requested = False
         self.session_start_wall = 0.0
+        self._last_check_wall = time.monotonic()
 
         k = lambda what: P.key(prefix, arm, what)  # noqa: E731
         self._pub = session.declare_publisher(
@@ -236,6 +240,11 @@ class ArmServer:
         """Hold when streaming stopped for longer than setpoint_timeout (wall clock)."""
         now = time.monotonic() if now is None else now
         with self._lock:
+            if now - self._last_check_wall > 0.5 * self.setpoint_timeout:
+                # this loop itself was stalled (a busy machine): not the executor's fault;
+                # give queued messages the chance to arrive before judging
+                self._last_rx_wall = max(self._last_rx_wall, now - 0.5 * self.setpoint_timeout)
+            self._last_check_wall = now
             if self.mode == P.Mode.TRACKING and now - self._last_rx_wall > self.setpoint_timeout:
                 self._hold_locked(P.Fault.SETPOINT_TIMEOUT)
             hold, self._hold_requested = self._hold_requested, False
@@ -280,9 +289,23 @@ class ArmServer:
         self._pub.put(P.encode_state(s))
         return r
 
+    def take_realtime(self) -> P.Servo | None:
+        """The setpoint for this realtime period: the newest one (max_backlog 0, what a robot
+        controller does), or the oldest of at most max_backlog queued ones, skipping one extra
+        per period while more than two wait (a simulation that catches up after a scheduling
+        hiccup applies them nearly in order and drains the backlog)."""
+        if self.max_backlog <= 0:
+            return self.latest_setpoint()
+        with self._lock:
+            n_skip = max(len(self._pending) - self.max_backlog, 1 if len(self._pending) > 2 else 0)
+            for _ in range(n_skip):  # drain a backlog: skip one extra setpoint per period
+                self._pending.popleft()
+                self.counters.superseded += 1
+            return self._pending.popleft() if self._pending else None
+
     def tick_realtime(self) -> None:
-        """One realtime period before the backend advances: apply the newest setpoint."""
-        sp = self.latest_setpoint()
+        """One realtime period before the backend advances: apply this period's setpoint."""
+        sp = self.take_realtime()
         if sp is not None:
             self.apply(sp)
         self.check_timeout()

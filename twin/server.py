@@ -30,6 +30,7 @@ OBJECTS_EVERY = 10  #: publish world objects every n physics steps (50 Hz)
 GRIP_EMPTY_WIDTH = 0.004  #: [m] a close that stalls below this holds nothing
 GRIP_OPEN_TOL = 0.002  #: [m] an open command is done within this of its width
 GRIP_STALL_SPEED = 0.002  #: [m/s] width speed below which a closing gripper has stalled
+REALTIME_BACKLOG = 25  #: realtime: setpoints applied in order after a hiccup (50 ms)
 JOIN_WAIT = 0.05  #: [s] lockstep: wait this long for every arm to join a new session
 GRIP_MIN_TIME = 0.06  #: [s] a gripper command is not done before this
 
@@ -138,6 +139,7 @@ class TwinServer:
                 setpoint_timeout=timeout,
                 gripper_stroke=g.stroke,
                 on_setpoint=self._wake.set,
+                max_backlog=REALTIME_BACKLOG,
             )
         self._objects_pub = self.session.declare_publisher(P.objects_key(prefix))
         self.steps = 0
