@@ -3,12 +3,14 @@
 A state is both arms' joints, both gripper openings, and the object either resting at a
 pose or held by one gripper with a fixed T_grasp_object. Counted as collisions (DESIGN 9,
 Succ %): robot-robot, robot-scene, held object-scene, and robot-object except the holding
-gripper's own contact with the object it holds. A contact counts when it penetrates deeper
-than `tol` (resting and held contacts touch at distance ~0).
+gripper's own contact with the object it holds. Robot links must keep
+`robot_clearance` from each other; other contacts count when they penetrate deeper than
+their tolerance (resting and held contacts touch at distance ~0).
 """
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import mujoco
@@ -35,12 +37,23 @@ class Contact:
 class CellChecker:
     """Owns an MjData of the scene model; not thread-safe (one per thread)."""
 
-    def __init__(self, scene: Scene, tol: float = 1e-3, object_tol: float = 2e-3):
-        self.scene, self.m = scene, scene.model
-        self.d = mujoco.MjData(self.m)
-        mujoco.mj_resetDataKeyframe(self.m, self.d, self.m.key("home").id)
-        self.tol, self.object_tol = tol, object_tol
+    def __init__(
+        self,
+        scene: Scene,
+        tol: float = 5e-4,
+        object_tol: float = 2e-3,
+        robot_clearance: float = 3e-3,
+    ):
+        """tol: [m] penetration allowed robot-scene and robot-object; object_tol: [m] for the
+        held object against the scene (it touches its support when placed); robot_clearance:
+        [m] minimum distance between robot links (of both arms and of one arm with itself),
+        so the servo's small tracking error never brings links into contact."""
+        self.scene = scene
+        self.m = copy.deepcopy(scene.model)  # own copy: margins changed for detection only
         m = self.m
+        self.d = mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, self.d, m.key("home").id)
+        self.tol, self.object_tol, self.clearance = tol, object_tol, robot_clearance
         self.owner = np.full(m.nbody, "", dtype=object)  # body -> "left"/"right"/"object"/""
         self.gripper_of = np.full(m.nbody, "", dtype=object)
         for a in ARMS:
@@ -49,6 +62,9 @@ class CellChecker:
                 if "/gripper/" in m.body(b).name:
                     self.gripper_of[b] = a
         self.owner[scene.object_body] = "object"
+        for b in range(m.nbody):
+            if self.owner[b] in ARMS:
+                m.geom_margin[m.geom_bodyid == b] = robot_clearance
         code = {"": 0, "left": 1, "right": 2, "object": 3}
         self._geom_owner = np.array([code[self.owner[b]] for b in m.geom_bodyid])
         self._geom_gripper = np.array([code[self.gripper_of[b]] for b in m.geom_bodyid])
@@ -115,8 +131,9 @@ class CellChecker:
             ro &= ~(hg[:, 0] | hg[:, 1])
             kind[(obj[:, 0] & (o[:, 1] == 0)) | (obj[:, 1] & (o[:, 0] == 0))] = 2
         kind[ro] = 3
-        tol = np.where(kind >= 2, self.object_tol, self.tol)
-        sel = (kind >= 0) & (dist < -tol)
+        limit = np.where(kind >= 2, -self.object_tol, -self.tol)
+        limit = np.where(kind == 0, self.clearance, limit)
+        sel = (kind >= 0) & (dist < limit)
         return g[sel], dist[sel], kind[sel]
 
     def contacts(self) -> list[Contact]:

@@ -57,6 +57,7 @@ def plan_path(
     upper: np.ndarray | None = None,
     timeout_s: float = 2.0,
     resolution: float = 0.01,
+    allow_straight: bool = True,
 ) -> JointPath:
     """A collision-free joint path q_start -> q_goal (n-dof, n = 6 or 12).
 
@@ -69,7 +70,7 @@ def plan_path(
         raise PathError(f"segment '{name}': start configuration is in collision")
     if not valid(q_goal):
         raise PathError(f"segment '{name}': goal configuration is in collision")
-    if segment_free(valid, q_start, q_goal, resolution):
+    if allow_straight and segment_free(valid, q_start, q_goal, resolution):
         return JointPath(np.array([q_start, q_goal]), "straight", time.perf_counter() - t0)
     reps = n // 6
     lower = np.tile(UR12E_Q_MIN, reps) if lower is None else lower

@@ -50,10 +50,12 @@ class KeyPoses:
 @dataclass
 class MotionConfig:
     pregrasp_offset: float = 0.10  #: [m] back along the grasp z before pick/regrasp/place
-    lift_height: float = 0.10  #: [m] straight up after the pick
+    lift_height: float = 0.15  #: [m] straight up after the pick
     retreat_offset: float = 0.10  #: [m] back along the grasp z after a release
     open_width: float | None = None  #: [m] opening before grasps (None: full stroke)
     release_clearance: float = 0.02  #: [m] a release opens to the held width plus this
+    pregrasp_clearance: float = 0.03  #: [m] before a grasp the gripper opens to its width + this
+    place_clearance: float = 0.004  #: [m] the place approach stops this high above the target
     speed_scale: float | None = None  #: fraction of the UR12e velocity limits (None: cell)
     accel_limits: np.ndarray | None = None  #: (6,) [rad/s^2] (None: cell)
     cartesian_speed: float | None = None  #: [m/s] TCP speed on straight moves (None: cell)
@@ -171,14 +173,21 @@ class SequencePlanner:
 
     # --- segments ------------------------------------------------------------------------
     def move(self, arm: str, q_goal: np.ndarray, name: str) -> Trajectory:
-        try:
-            p = plan_path(self._free_fn(arm), self.q[arm], q_goal, name,
-                          timeout_s=self.cfg.ompl_timeout_s,
-                          resolution=self.cfg.check_resolution)  # fmt: skip
-        except PathError as e:
-            raise MotionError(str(e)) from None
-        self.planners[name] = p.planner
-        return self._time(p.waypoints, name)
+        """A timed free move of one arm, collision-free at every 2 ms sample."""
+        free = self._free_fn(arm)
+        res, straight = self.cfg.check_resolution, True
+        for _attempt in range(3):
+            try:
+                p = plan_path(free, self.q[arm], q_goal, name, timeout_s=self.cfg.ompl_timeout_s,
+                              resolution=res, allow_straight=straight)  # fmt: skip
+            except PathError as e:
+                raise MotionError(str(e)) from None
+            tr = self._time(p.waypoints, name)
+            if all(free(q) for q in tr.q):  # the timed spline, sample by sample
+                self.planners[name] = p.planner
+                return tr
+            res, straight = res / 2, False  # grazing between checks: search, finer
+        raise MotionError(f"segment '{name}': timed path grazes an obstacle between checks")
 
     def cartesian(self, arm: str, T0, T1, kind: str, name: str):
         try:
@@ -193,7 +202,10 @@ class SequencePlanner:
                     f"segment '{name}': straight move collides ({c.kind}: {c.geom1} / {c.geom2}, "
                     f"{-c.dist * 1000:.1f} mm)"
                 )
-        self._add_motion(kind, name, {arm: self._time(W, name, arm, cart=True)})
+        tr = self._time(W, name, arm, cart=True)
+        if not all(free(q) for q in tr.q[:: max(1, len(tr.q) // 200)]):
+            raise MotionError(f"segment '{name}': timed straight move collides")
+        self._add_motion(kind, name, {arm: tr})
 
     def key_config(self, arm: str, T: np.ndarray, name: str) -> np.ndarray:
         try:
@@ -221,11 +233,11 @@ class SequencePlanner:
         """Open just past the held width: enough to let go, clear of the other gripper."""
         return float(min(self.open_w, self.width[arm] + self.cfg.release_clearance))
 
-    def release(self, arm: str, name: str):
+    def release(self, arm: str, name: str, width: float | None = None):
         self._update_object()
         if self.held is not None and self.held.arm == arm:
             self.held = None
-        w = self._release_width(arm)
+        w = self._release_width(arm) if width is None else float(width)
         self.width[arm] = w
         self.phases.append(Phase(name=name, kind="release", arms=(arm,), width=w))
 
@@ -270,9 +282,17 @@ class SequencePlanner:
         T_lift = _offset(key.pk, up=c.lift_height)
         T_prerg = _offset(key.rg, back=c.pregrasp_offset)
         T_ho_retreat = _offset(key.ho, back=c.retreat_offset)
+        T_place = _offset(key.pl, up=c.place_clearance)
         T_prepl = _offset(key.pl, up=c.pregrasp_offset)
-        T_pl_retreat = _offset(key.pl, back=c.retreat_offset)
         keys: dict[str, dict[str, np.ndarray]] = {}
+        # open each gripper just enough for its grasp (clear of neighbours in a bin or shelf)
+        T_init, T_target = (
+            self.scene.task.T_world_object_init,
+            self.scene.task.T_world_object_target,
+        )
+        for arm, T_g, T_o, what in ((H, key.pk, T_init, "pick"), (R, key.pl, T_target, "regrasp")):
+            w = held_width(np.linalg.inv(T_g) @ T_o, self.P_object)
+            self.release(arm, f"{arm} open for {what}", min(self.open_w, w + c.pregrasp_clearance))
         # pick
         q_pk = self.key_config(H, key.pk, "pk")
         keys["pk"] = {H: q_pk}
@@ -302,10 +322,11 @@ class SequencePlanner:
             (R, q_prepl, f"{R} regrasp -> pre-place"),
             f"{H} home, {R} to pre-place",
         )
-        self.cartesian(R, T_prepl, key.pl, "approach", f"{R} approach place")
+        self.cartesian(R, T_prepl, T_place, "approach", f"{R} approach place")
         keys["pl"] = {R: self.q[R].copy()}
         self.release(R, f"{R} release (place)")
-        self.cartesian(R, key.pl, T_pl_retreat, "retreat", f"{R} retreat")
+        self.cartesian(R, T_place, _offset(T_place, back=c.retreat_offset), "retreat",
+                       f"{R} retreat")  # fmt: skip
         self._add_motion(
             "move", f"{R} -> home", {R: self.move(R, self.scene.cell.home(R), "R home")}
         )

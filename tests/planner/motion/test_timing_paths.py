@@ -55,7 +55,7 @@ def test_straight_when_free_ompl_when_blocked():
     a, b = np.array([-1.0, 0, 0, 0, 0, 0]), np.array([1.0, 0, 0, 0, 0, 0])
     p = plan_path(_wall, a, b, "around the wall", timeout_s=2.0)
     assert p.planner == "rrtconnect"
-    assert all(_wall(q) for q in interpolate(p.waypoints, 0.005))
+    assert all(_wall(q) for q in interpolate(p.waypoints, 0.01))  # the planning resolution
     np.testing.assert_allclose(p.waypoints[[0, -1]], [a, b])
 
 

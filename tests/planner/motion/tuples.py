@@ -39,10 +39,11 @@ def _grasps_cached(task_path: str, n: int, seed: int):
     task = load_task(task_path)
     obj = from_trimesh_parts("task", task.object_parts(), task.object_mass)
     G = antipodal_candidates(obj, n, np.random.default_rng(seed))
-    return G[GraspLabeler(obj).label(G).ok]
+    lab = GraspLabeler(obj).label(G)
+    return G[lab.ok & (lab.contact_area >= 0.3)]
 
 
-def object_grasps(scene: Scene, n: int = 1500, seed: int = 0) -> np.ndarray:
+def object_grasps(scene: Scene, n: int = 2000, seed: int = 0) -> np.ndarray:
     return _grasps_cached(str(scene.task.path), n, seed)
 
 
@@ -68,17 +69,17 @@ def search_tuple(scene: Scene, seed: int = 0, tries: int = 400) -> KeyPoses:
     H, R = scene.cell.holding_arm, scene.cell.receiving_arm
     home = {a: scene.cell.home(a) for a in (H, R)}
     T0, T1 = scene.task.T_world_object_init, scene.task.T_world_object_target
-    w = {H: 0.14, R: 0.14}
+    P_obj = perceive(scene, n_object=1024).P_object
 
     def ok(arm, T, up):
-        c = {"width": w}
+        wp = min(0.14, held_width(np.linalg.inv(T) @ (T0 if arm == H else T1), P_obj) + 0.03)
+        c = {"width": {H: 0.14, R: 0.14} | {arm: wp}}
         return _feasible(scene, ch, arm, T, home, c) and _feasible(scene, ch, arm, up(T), home, c)
 
     pk = [g for g in G if (T0 @ g)[2, 2] < -0.5 and ok(H, T0 @ g, lambda T: _offset(T, back=0.1))]
     pl = [g for g in G if (T1 @ g)[2, 2] < 0.2 and ok(R, T1 @ g, lambda T: _offset(T, up=0.1))]
     assert pk and pl, (len(pk), len(pl))
     d = scene.cell.handover_direction
-    P_obj = perceive(scene, n_object=1024).P_object
     for _ in range(tries):
         g_pk, g_pl = pk[rng.integers(len(pk))], pl[rng.integers(len(pl))]
         # holding gripper's approach roughly toward the receiving arm, random roll

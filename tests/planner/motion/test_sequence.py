@@ -1,0 +1,114 @@
+"""The full bimanual sequence from a fixed feasible tuple: valid plan, verified at every
+2 ms sample, within limits, from home to home; the cup plan executed in twin physics puts
+the cup on its target."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner.motion import KeyPoses, MotionConfig, MotionError, SequencePlanner, build_plan
+from planner.motion.verify import verify_plan
+from planner.plan import read_plan, write_plan
+from twin.pointcloud import perceive
+from twin.scene import build_scene
+from twin.sim import Twin
+
+DATA = Path(__file__).parent / "data"
+
+
+def _tuple(task):
+    d = json.loads((DATA / f"{task}_tuple.json").read_text())
+    return KeyPoses(**{k: np.array(v) for k, v in d["key_poses"].items()})
+
+
+@pytest.fixture(scope="module", params=["cup", "t_brick"])
+def planned(request, tmp_path_factory):
+    task = request.param
+    scene = build_scene(task)
+    key = _tuple(task)
+    res = SequencePlanner(scene, perceive(scene).P_object).plan(key)
+    plan = build_plan(scene, key, res)
+    path = write_plan(plan, tmp_path_factory.mktemp(task) / "plan.json")
+    return scene, read_plan(path), res
+
+
+def test_plan_starts_and_ends_at_home(planned):
+    scene, plan, _ = planned
+    for a in ("left", "right"):
+        np.testing.assert_allclose(plan.q_start[a], scene.cell.home(a), atol=1e-9)
+        np.testing.assert_allclose(plan.q_end()[a], scene.cell.home(a), atol=1e-9)
+    kinds = [ph.kind for ph in plan.phases]
+    assert kinds.count("grip") == 2 and kinds.count("release") == 4
+
+
+def test_plan_is_collision_free_and_within_limits_at_every_sample(planned):
+    scene, plan, _ = planned
+    v = verify_plan(plan, scene)
+    assert v.samples == sum(len(ph.t) for ph in plan.phases if ph.is_motion)
+    assert v.collision_free, v.collisions[:3]
+    assert not v.limit_violations, v.limit_violations
+    assert v.max_v_ratio <= 0.5 + 1e-6  # speed scale 0.5 of the UR12e limits
+    assert v.max_a_ratio <= 1.10
+
+
+def test_metrics_are_reported(planned):
+    _, plan, res = planned
+    m = plan.metrics
+    print(
+        f"\n{plan.task}: Traj delta {m['traj_delta_rad']:.2f} rad, Traj len "
+        f"{m['traj_len_m']:.2f} m, Dur {m['dur_s']:.2f} s, motion {res.time_s:.2f} s"
+    )
+    assert 0 < m["traj_delta_rad"] < m["traj_delta_all_rad"] + 1e-9
+    assert 0 < m["traj_len_m"] < 10 and 0 < m["dur_s"] < plan.duration
+
+
+def _replay(plan, task):
+    tw = Twin(task)
+    for a, q in plan.q_start.items():
+        tw.set_q(a, q)
+    tw.step(50)
+    worst = 0.0
+    for ph in plan.phases:
+        if ph.is_motion:
+            for i in range(1, len(ph.t)):
+                for a in ph.arms:
+                    tw.command(a, ph.q[a][i], ph.qd[a][i])
+                tw.step()
+                worst = max(worst, *(np.abs(tw.get_q(a) - ph.q[a][i]).max() for a in ph.arms))
+        else:
+            tw.gripper(ph.arms[0], close=ph.kind == "grip", width=ph.width)
+            tw.step(250)
+    tw.step(500)
+    return tw, worst
+
+
+def test_cup_plan_executed_in_physics_reaches_the_target():
+    scene = build_scene("cup")
+    key = _tuple("cup")
+    plan = build_plan(scene, key, SequencePlanner(scene, perceive(scene).P_object).plan(key))
+    tw, worst = _replay(plan, "cup")
+    T, Tt = tw.object_pose(), scene.task.T_world_object_target
+    dR = T[:3, :3].T @ Tt[:3, :3]
+    ang = np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1)))
+    assert np.linalg.norm(T[:3, 3] - Tt[:3, 3]) < 0.02
+    assert ang < 15.0
+    assert worst < 0.02  # servo tracked the plan
+
+
+def test_unreachable_key_pose_names_it():
+    scene = build_scene("cup")
+    key = _tuple("cup")
+    far = key.pk.copy()
+    far[:3, 3] = [-2.5, 0.5, 0.3]
+    with pytest.raises(MotionError, match="key pose 'pk'.*out of reach"):
+        SequencePlanner(scene, perceive(scene).P_object).plan(KeyPoses(far, key.ho, key.rg, key.pl))
+
+
+def test_sequential_when_parallel_disabled():
+    scene = build_scene("cup")
+    res = SequencePlanner(scene, perceive(scene).P_object, MotionConfig(parallel=False)).plan(
+        _tuple("cup")
+    )
+    assert all(len(ph.arms) == 1 for ph in res.phases)
