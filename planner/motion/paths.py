@@ -93,15 +93,26 @@ def plan_path(
         start[i], goal[i] = float(q_start[i]), float(q_goal[i])
     ss.setStartAndGoalStates(start, goal)
     ss.setPlanner(og.RRTConnect(si))
-    ss.solve(timeout_s)
-    if not ss.haveExactSolutionPath():
-        raise PathError(f"segment '{name}': OMPL RRTConnect found no path in {timeout_s:.1f} s")
-    ss.simplifySolution(min(1.0, timeout_s))
-    path = ss.getSolutionPath()
-    W = np.array([[s[i] for i in range(n)] for s in path.getStates()])
-    W[0], W[-1] = q_start, q_goal
-    # the simplifier may cut corners: re-check densely and keep only a verified path
-    for a, b in zip(W[:-1], W[1:], strict=True):
-        if not segment_free(valid, a, b, resolution):
-            raise PathError(f"segment '{name}': simplified OMPL path touches an obstacle")
-    return JointPath(W, "rrtconnect", time.perf_counter() - t0)
+
+    def states(path):
+        W = np.array([[st[i] for i in range(n)] for st in path.getStates()])
+        W[0], W[-1] = q_start, q_goal
+        return W
+
+    def dense_ok(W):
+        return all(
+            segment_free(valid, a, b, resolution) for a, b in zip(W[:-1], W[1:], strict=True)
+        )
+
+    for _attempt in range(3):
+        ss.clear()
+        ss.solve(timeout_s)
+        if not ss.haveExactSolutionPath():
+            continue
+        raw = states(ss.getSolutionPath())
+        ss.simplifySolution(min(1.0, timeout_s))
+        # the simplifier may cut corners: keep only a path verified densely
+        for W in (states(ss.getSolutionPath()), raw):
+            if dense_ok(W):
+                return JointPath(W, "rrtconnect", time.perf_counter() - t0)
+    raise PathError(f"segment '{name}': OMPL RRTConnect found no path in {timeout_s:.1f} s")
