@@ -57,8 +57,14 @@ class RobotLink:
         self.arms = {a: ArmLink(a) for a in arms}
         self.changed = threading.Condition()
         self._sent_wall: dict[str, dict[int, float]] = {a: {} for a in arms}
-        self._pubs, self._subs = {}, []
+        self._pubs, self._subs, self._gripper_pubs = {}, [], {}
         for a in arms:
+            # express too, so that a gripper command is not overtaken by the servo stream
+            self._gripper_pubs[a] = self.session.declare_publisher(
+                P.key(prefix, a, "gripper"),
+                express=True,
+                congestion_control=zenoh.CongestionControl.BLOCK,
+            )
             self._pubs[a] = self.session.declare_publisher(
                 P.key(prefix, a, "servo"),
                 express=True,
@@ -165,14 +171,15 @@ class RobotLink:
                     del sent[k]
         self._pubs[arm].put(P.encode_servo(sp))
 
-    def send_gripper(self, arm: str, close: bool, width=None, force=None) -> int:
+    def send_gripper(self, arm: str, close: bool, width=None, force=None, at_seq=0) -> int:
+        """A gripper command that starts when the setpoint `at_seq` is applied."""
         self._gripper_id += 1
-        c = P.GripperCommand(self._gripper_id, close, width, force, self.session_id)
-        self.session.put(P.key(self.prefix, arm, "gripper"), P.encode_gripper(c))
+        c = P.GripperCommand(self._gripper_id, close, width, force, self.session_id, at_seq)
+        self._gripper_pubs[arm].put(P.encode_gripper(c))
         return self._gripper_id
 
     def close(self) -> None:
-        for h in (self._token, *self._pubs.values(), *self._subs):
+        for h in (self._token, *self._pubs.values(), *self._gripper_pubs.values(), *self._subs):
             if h is None:
                 continue
             try:

@@ -62,6 +62,12 @@ def run_metrics(plan: Plan, res: Result) -> dict:
         dropped_messages=res.dropped_messages,
         robot_faults=res.faults,
         latency_p50_ms=float(np.median(lat) * 1000) if lat else None,
+        object_final_pos=None
+        if res.object_final is None
+        else list(map(float, res.object_final[0])),
+        object_final_quat_wxyz=None
+        if res.object_final is None
+        else list(map(float, res.object_final[1])),
     )
     return m
 

@@ -101,6 +101,7 @@ class _Stream:
         self.t_plan = 0.0
         self.next_progress = cfg.progress_every
         self.dropped = False
+        self.window = cfg.window
         self.join_ticks = 50  # setpoints within which every robot must join the session
 
     # --- checks -----------------------------------------------------------------------------
@@ -144,7 +145,7 @@ class _Stream:
         if self.pacer is not None:
             self.lateness.append(self.pacer.wait())
             return
-        k, L, sid, w = self.k, self.link, self.link.session_id, self.cfg.window
+        k, L, sid, w = self.k, self.link, self.link.session_id, self.window
         ok = L.wait_for(
             lambda: (
                 k < w
@@ -194,7 +195,9 @@ class _Stream:
 
     def gripper(self, ph) -> None:
         close = ph.kind == "grip"
-        ids = {a: self.link.send_gripper(a, close, ph.width, ph.force) for a in ph.arms}
+        at = self.k + 1  # starts with the next setpoint (lockstep: a deterministic step)
+        ids = {a: self.link.send_gripper(a, close, ph.width, ph.force, at) for a in ph.arms}
+        self.window = 0  # lockstep: see DONE at the same step every run
         for a in ph.arms:
             self.held[a] = False
         if self.rec is not None:
@@ -209,6 +212,7 @@ class _Stream:
             if self.k >= limit:
                 raise Abort(f"gripper of {'+'.join(ph.arms)} did not finish '{ph.name}' in time")
             self.send()
+        self.window = self.cfg.window
         for a in ph.arms:
             s = self.link.arms[a].state
             if close and not s.gripper_flags & P.GripperFlag.HELD:

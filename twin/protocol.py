@@ -272,11 +272,12 @@ class GripperCommand:
     width: float | None = None  #: [m]
     force: float | None = None  #: [N]
     session: int = 0
+    at_seq: int = 0  #: start when the setpoint with this seq is applied (0: at once)
 
 
 def encode_gripper(c: GripperCommand) -> bytes:
     d = {"v": VERSION, "id": c.cmd_id, "cmd": "close" if c.close else "open"}
-    d.update(width=c.width, force=c.force, session=c.session)
+    d.update(width=c.width, force=c.force, session=c.session, at_seq=c.at_seq)
     return json.dumps(d).encode()
 
 
@@ -310,10 +311,15 @@ def decode_gripper(buf: bytes, stroke: float, max_force: float) -> GripperComman
         if not 0.0 <= x <= hi:
             raise ProtocolError(Fault.BAD_GRIPPER, f"gripper: {key} {x} outside [0, {hi}]")
         out[key] = float(x)
-    session = d.get("session", 0)
-    if not isinstance(session, int) or isinstance(session, bool) or not 0 <= session < 2**32:
-        raise ProtocolError(Fault.BAD_GRIPPER, f"gripper: bad session {session!r}")
-    return GripperCommand(cid, cmd == "close", out["width"], out["force"], session)
+    ints = {}
+    for k in ("session", "at_seq"):
+        x = d.get(k, 0)
+        if not isinstance(x, int) or isinstance(x, bool) or not 0 <= x < 2**63:
+            raise ProtocolError(Fault.BAD_GRIPPER, f"gripper: bad {k} {x!r}")
+        ints[k] = x
+    return GripperCommand(
+        cid, cmd == "close", out["width"], out["force"], ints["session"], ints["at_seq"]
+    )
 
 
 # --- info and world objects (JSON) -----------------------------------------------------------

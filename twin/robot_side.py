@@ -252,11 +252,15 @@ class ArmServer:
             self.backend.hold()
 
     def service_gripper(self) -> None:
+        """Start queued gripper commands whose at_seq has been applied (in order)."""
         while True:
             with self._lock:
                 if not self._gripper_cmds:
                     return
-                c = self._gripper_cmds.popleft()
+                c = self._gripper_cmds[0]
+                if c.at_seq > self.applied_seq and c.session == self.session_id and self.tracking:
+                    return  # waits for its setpoint (lockstep: a deterministic step)
+                self._gripper_cmds.popleft()
                 self.gripper_cmd_id = c.cmd_id
             self.backend.gripper(c)
 

@@ -9,7 +9,8 @@ Clocks:
 - lockstep: while an executor streams, the physics advances only with setpoints: each
   setpoint (one per arm) moves simulated time by its t minus the previous setpoint's t
   (at least one step). Deterministic and as fast as the CPU allows. With no setpoints for
-  `idle_after` seconds the twin holds and keeps simulating in real time.
+  `idle_after` seconds the twin holds with simulated time standing still (states are still
+  published every 10 ms), so every run starts from the same state.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ OBJECTS_EVERY = 10  #: publish world objects every n physics steps (50 Hz)
 GRIP_EMPTY_WIDTH = 0.004  #: [m] a close that stalls below this holds nothing
 GRIP_OPEN_TOL = 0.002  #: [m] an open command is done within this of its width
 GRIP_STALL_SPEED = 0.002  #: [m/s] width speed below which a closing gripper has stalled
+IDLE_PUBLISH = 0.01  #: [s] lockstep idle: state period while time stands still
 REALTIME_BACKLOG = 25  #: realtime: setpoints applied in order after a hiccup (50 ms)
 JOIN_WAIT = 0.05  #: [s] lockstep: wait this long for every arm to join a new session
 GRIP_MIN_TIME = 0.06  #: [s] a gripper command is not done before this
@@ -223,12 +225,14 @@ class TwinServer:
                     for s in self.arms.values():
                         s.check_timeout()
                 continue
-            # idle: hold and simulate in real time
-            self._realtime_period()
-            pacer.wait()
-            if self._lockstep_ready():
-                pacer = Pacer(self.twin.dt)
-                last_active = time.monotonic()
+            # idle: time stands still (the run starts from the same state every time);
+            # states still go out so that the executor sees a live robot
+            for s in self.arms.values():
+                s.check_timeout()
+                s.service_gripper()
+            self._publish()
+            self._wake.wait(IDLE_PUBLISH)
+            self._wake.clear()
 
     def close(self) -> None:
         for s in self.arms.values():

@@ -247,3 +247,23 @@ def test_sim_refuses_a_bad_plan(tmp_path):
     cmd = EXEC + ["sim", "cup", "--plan", str(tmp_path / "plan.json")]
     p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "not valid JSON" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_lockstep_is_deterministic(cup_plan_path, tmp_path):
+    plan = read_plan(cup_plan_path)
+    plan.phases = plan.phases[:4]  # to pre-pick, approach, grip, lift
+    path = write_plan(plan, tmp_path / "short.json")
+    finals = []
+    for i in range(2):
+        twin = TwinProcess(lockstep=True)
+        try:
+            summ = tmp_path / f"s{i}.json"
+            cmd = EXEC + ["run", str(path), "--connect", twin.endpoint, "--quiet"]
+            p = subprocess.run(cmd + ["--summary", str(summ)], cwd=REPO, capture_output=True)
+            assert p.returncode == 0, p.stderr
+        finally:
+            twin.stop()
+        m = json.loads(summ.read_text())
+        finals.append((m["object_final_pos"], m["object_final_quat_wxyz"], m["ticks"]))
+    assert finals[0][0][2] > 0.1  # lifted
+    assert finals[0] == finals[1]  # bit for bit
