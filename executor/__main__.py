@@ -4,7 +4,7 @@ python -m executor run plan.json [--connect ENDPOINT] [--prefix bicell] [--rrd o
 python -m executor sim TASK --plan plan.json [--lockstep] [--out runs/<task>-<stamp>]
 
 Exit codes: 0 completed, 1 aborted during execution, 2 bad input (plan, task),
-3 refused to start (no robot, wrong start configuration).
+3 refused to start (no robot, wrong start configuration), 130 interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
@@ -14,8 +14,6 @@ import json
 import sys
 
 from twin.zenoh_cfg import DEFAULT_ENDPOINT
-
-EXIT_OK, EXIT_ABORT, EXIT_INPUT, EXIT_REFUSED = 0, 1, 2, 3
 
 
 def _add_exec_args(p) -> None:

@@ -75,6 +75,7 @@ class Result:
     target: tuple | None = None  #: (pos, quat wxyz) of the task target, from the twin
     snapshots: list = field(default_factory=list)
     faults: dict = field(default_factory=dict)
+    interrupted: bool = False  #: stopped by Ctrl-C
 
 
 def _progress(msg: str) -> None:
@@ -305,6 +306,7 @@ def execute(plan: Plan, link: RobotLink, cfg: ExecConfig | None = None, recorder
     except KeyboardInterrupt:
         res.abort_wall = time.time()
         res.reason = "interrupted (Ctrl-C)"
+        res.interrupted = True
     finally:
         st.hold()
     res.object_dropped = st.dropped

@@ -11,7 +11,7 @@ from executor.metrics import run_metrics, summary_lines
 from executor.run import ExecConfig, Result, execute
 from planner.plan import Plan, PlanError, read_plan
 
-EXIT_OK, EXIT_ABORT, EXIT_INPUT, EXIT_REFUSED = 0, 1, 2, 3
+EXIT_OK, EXIT_ABORT, EXIT_INPUT, EXIT_REFUSED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
 
 def _err(msg: str) -> None:
@@ -54,6 +54,8 @@ def execute_plan(
 def exit_code(res: Result) -> int:
     if res.ok:
         return EXIT_OK
+    if res.interrupted:
+        return EXIT_INTERRUPTED
     return EXIT_ABORT if res.ticks > 0 else EXIT_REFUSED
 
 

@@ -50,7 +50,12 @@ class TwinChild:
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.log_path = log_path
         cmd = [sys.executable, "-m", "twin", "serve", task, "--listen", self.endpoint]
-        cmd += ["--lockstep" if lockstep else "--realtime", "--prefix", prefix]
+        cmd += [
+            "--lockstep" if lockstep else "--realtime",
+            "--prefix",
+            prefix,
+            "--exit-with-parent",
+        ]
         self._log = open(log_path, "w")  # noqa: SIM115 (closed in stop)
         self.proc = subprocess.Popen(
             cmd, cwd=REPO, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True

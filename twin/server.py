@@ -15,6 +15,7 @@ Clocks:
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
@@ -204,8 +205,16 @@ class TwinServer:
         self._step(min(n, 50))
         self._publish()
 
-    def serve(self) -> None:
-        """Run until stop_event is set."""
+    def _watch_parent(self, ppid: int) -> None:
+        while not self.stop_event.wait(0.25):
+            if os.getppid() != ppid:  # the parent died without stopping us
+                print("twin: parent process gone, stopping", file=sys.stderr, flush=True)
+                self.stop_event.set()
+
+    def serve(self, exit_with_parent: bool = False) -> None:
+        """Run until stop_event is set (or, with exit_with_parent, the parent process dies)."""
+        if exit_with_parent:
+            threading.Thread(target=self._watch_parent, args=(os.getppid(),), daemon=True).start()
         pacer = Pacer(self.twin.dt)
         last_active = 0.0
         while not self.stop_event.is_set():
@@ -257,6 +266,9 @@ def add_serve_parser(subparsers) -> None:
         help="[s] hold after this long without setpoints (default 0.1 realtime, 0.5 lockstep)",
     )
     s.add_argument("--lease-ms", type=int, default=DEFAULT_LEASE_MS, help="Zenoh lease [ms]")
+    s.add_argument(
+        "--exit-with-parent", action="store_true", help="stop when the parent process dies"
+    )
     s.set_defaults(fn=_serve)
 
 
@@ -278,7 +290,7 @@ def _serve(args) -> int:
     mode = "lockstep" if args.lockstep else "realtime"
     print(f"twin serving {args.task} ({mode}) on {args.listen} prefix {args.prefix}", flush=True)
     try:
-        server.serve()
+        server.serve(exit_with_parent=args.exit_with_parent)
     finally:
         server.close()
         a = server.arms

@@ -119,6 +119,7 @@ def test_twin_killed_mid_run_aborts_fast(cup_plan_path, tmp_path):
     assert "ABORTED: robot 'left' vanished" in err or "ABORTED: robot 'right' vanished" in err
     m = json.loads(summ.read_text())
     latency = m["abort_wall"] - t_kill
+    print(f"abort {latency * 1000:.1f} ms after the twin died: {m['reason']}")
     assert 0 <= latency < 0.1, f"abort {latency * 1000:.1f} ms after the twin died"
     assert not m["completed"]
     # the recording is complete: footer written, rows up to the abort
@@ -267,3 +268,28 @@ def test_lockstep_is_deterministic(cup_plan_path, tmp_path):
         finals.append((m["object_final_pos"], m["object_final_quat_wxyz"], m["ticks"]))
     assert finals[0][0][2] > 0.1  # lifted
     assert finals[0] == finals[1]  # bit for bit
+
+
+def test_sim_ctrl_c_stops_the_twin_and_keeps_the_recording(cup_plan_path, tmp_path):
+    import signal
+
+    out = tmp_path / "run"
+    cmd = EXEC + ["sim", "cup", "--plan", str(cup_plan_path), "--out", str(out)]
+    ex = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    watchdog = threading.Timer(150, ex.kill)
+    watchdog.start()
+    try:
+        for line in ex.stderr:  # realtime: the first progress line after 2 s of streaming
+            if "%]" in line:
+                ex.send_signal(signal.SIGINT)
+                break
+        stdout, stderr = ex.communicate(timeout=60)
+    finally:
+        watchdog.cancel()
+    assert ex.returncode == 130, stdout + stderr
+    assert "ABORTED: interrupted" in stdout + stderr
+    assert "twin stopped" in (out / "twin.log").read_text()
+    from rerun.chunk import RrdReader
+
+    RrdReader(str(out / "recording.rrd")).store()  # complete, with footer
+    assert json.loads((out / "metrics.json").read_text())["completed"] is False
