@@ -1,6 +1,6 @@
 """Executor command line.
 
-python -m executor run plan.json [--connect ENDPOINT] [--prefix bicell] [--rrd out.rrd]
+python -m executor run plan.json [--connect ENDPOINT] [--prefix bicell] [--rrd out.rrd | --no-rrd]
 python -m executor sim TASK --plan plan.json [--lockstep] [--out runs/<task>-<stamp>]
 
 Exit codes: 0 completed, 1 aborted during execution, 2 bad input (plan, task),
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 
 from twin.zenoh_cfg import DEFAULT_ENDPOINT
@@ -42,7 +43,7 @@ def _run(args) -> int:
         connect=args.connect,
         prefix=args.prefix,
         cfg=_config(args),
-        rrd=args.rrd,
+        rrd=None if args.no_rrd else (args.rrd or "auto"),
         summary_path=args.summary,
         zenoh_config=args.zenoh_config,
     )
@@ -50,6 +51,14 @@ def _run(args) -> int:
 
 def _sim(args) -> int:
     from executor.sim import run_sim
+
+    if args.plan is None:
+        print(
+            f"error: no plan for '{args.task}': pass --plan plan.json "
+            "(written by the planner: python -m planner plan ...)",
+            file=sys.stderr,
+        )
+        return 2
 
     return run_sim(
         args.task,
@@ -62,19 +71,26 @@ def _sim(args) -> int:
     )
 
 
+def _sigterm(*_):
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m executor", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="stream a plan to the robots (twin server or UR bridges)")
     r.add_argument("plan", help="plan.json written by the planner")
     r.add_argument("--connect", action="append", default=None, help=f"default {DEFAULT_ENDPOINT}")
-    r.add_argument("--rrd", default=None, help="write a Rerun recording here")
+    r.add_argument(
+        "--rrd", default=None, help="Rerun recording (default runs/<task>-<stamp>-run.rrd)"
+    )
+    r.add_argument("--no-rrd", action="store_true", help="no recording")
     r.add_argument("--zenoh-config", default=None, help="Zenoh JSON5 file (auth, ACL)")
     _add_exec_args(r)
     r.set_defaults(fn=_run)
     s = sub.add_parser("sim", help="start the twin, execute a plan on it, write a run folder")
     s.add_argument("task", help="built-in task name or task file path")
-    s.add_argument("--plan", required=True, help="plan.json to execute")
+    s.add_argument("--plan", default=None, help="plan.json to execute (from the planner)")
     s.add_argument("--lockstep", action="store_true", help="lockstep twin (faster than real time)")
     s.add_argument("--out", default=None, help="run folder (default runs/<task>-<stamp>)")
     _add_exec_args(s)
@@ -82,6 +98,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if getattr(args, "connect", None) is None and args.cmd == "run":
         args.connect = [DEFAULT_ENDPOINT]
+    signal.signal(signal.SIGTERM, _sigterm)  # run the same cleanup as Ctrl-C
     try:
         return args.fn(args)
     except KeyboardInterrupt:

@@ -10,6 +10,20 @@ from twin.cell import pose_to_T
 
 POS_TOL_M = 0.02  #: Exec %: the object ends within 2 cm ...
 ANGLE_TOL_DEG = 15.0  #: ... and 15 deg of the target
+#: DESIGN 9 metric keys a plan may carry (printed when present)
+PLAN_METRICS = (
+    "traj_delta_rad",
+    "traj_len_m",
+    "dur_s",
+    "pk_conf",
+    "pl_conf",
+    "rg_cost",
+    "pk_ca_pct",
+    "pl_ca_pct",
+    "succ_pct",
+    "cf",
+    "plan_time_s",
+)
 
 
 def pose_error(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:
@@ -81,6 +95,9 @@ def summary_lines(m: dict) -> list[str]:
         f"max tracking error {err}; invalid messages dropped by the robots "
         f"{m['dropped_messages']}",
     ]
+    plan_keys = [k for k in PLAN_METRICS if isinstance(m.get(k), int | float)]
+    if plan_keys:
+        lines.append("  plan: " + ", ".join(f"{k} {m[k]:.4g}" for k in plan_keys))
     if m["final_pos_err_m"] is not None:
         lines.append(
             f"  object: {m['final_pos_err_m'] * 1000:.1f} mm and "

@@ -80,6 +80,9 @@ def run_plan_file(
     except PlanError as e:
         _err(str(e))
         return EXIT_INPUT
+    if rrd == "auto":
+        rrd = Path("runs") / f"{plan.task}-{stamp()}-run.rrd"
+        rrd.parent.mkdir(parents=True, exist_ok=True)
     print(
         f"executing {plan_path}: task {plan.task}, {len(plan.phases)} phases, "
         f"{plan.duration:.2f} s",

@@ -34,7 +34,7 @@ GRIP_OPEN_TOL = 0.002  #: [m] an open command is done within this of its width
 GRIP_STALL_SPEED = 0.002  #: [m/s] width speed below which a closing gripper has stalled
 IDLE_PUBLISH = 0.01  #: [s] lockstep idle: state period while time stands still
 REALTIME_BACKLOG = 25  #: realtime: setpoints applied in order after a hiccup (50 ms)
-JOIN_WAIT = 0.05  #: [s] lockstep: wait this long for every arm to join a new session
+JOIN_WAIT = 0.2  #: [s] lockstep: wait up to this long for every arm to join a new session
 GRIP_MIN_TIME = 0.06  #: [s] a gripper command is not done before this
 
 
@@ -186,7 +186,7 @@ class TwinServer:
         if not tracking or not all(s.has_pending() for s in tracking):
             return False
         # a session just started on one arm: give the other arms a moment to join it
-        joining = [s for s in arms if s.mode == P.Mode.IDLE and s.executor_alive]
+        joining = [s for s in arms if s.mode == P.Mode.IDLE]
         started = max(s.session_start_wall for s in tracking)
         return not joining or time.monotonic() - started > JOIN_WAIT
 

@@ -80,7 +80,7 @@ def test_refuses_wrong_start(cup_plan_path, twin_lockstep, tmp_path):
     plan.phases = plan.phases[:1]
     plan.phases[0].q["left"] = plan.phases[0].q["left"] + np.array([0, 0, 0, 0, 0, 0.05])
     path = write_plan(plan, tmp_path / "shifted.json")
-    cmd = EXEC + ["run", str(path), "--connect", twin_lockstep.endpoint, "--quiet"]
+    cmd = EXEC + ["run", str(path), "--connect", twin_lockstep.endpoint, "--quiet", "--no-rrd"]
     p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=120)
     assert p.returncode == 3, p.stdout + p.stderr
     assert "refusing to start: 'left' is 0.05" in p.stderr
@@ -89,7 +89,13 @@ def test_refuses_wrong_start(cup_plan_path, twin_lockstep, tmp_path):
 def test_no_robot_is_a_clear_error(cup_plan_path):
     from conftest import free_port
 
-    cmd = EXEC + ["run", str(cup_plan_path), "--connect", f"tcp/127.0.0.1:{free_port()}"]
+    cmd = EXEC + [
+        "run",
+        str(cup_plan_path),
+        "--connect",
+        f"tcp/127.0.0.1:{free_port()}",
+        "--no-rrd",
+    ]
     p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
     assert p.returncode == 3
     assert "cannot reach the robot side" in p.stderr and "Traceback" not in p.stderr
@@ -259,7 +265,7 @@ def test_lockstep_is_deterministic(cup_plan_path, tmp_path):
         twin = TwinProcess(lockstep=True)
         try:
             summ = tmp_path / f"s{i}.json"
-            cmd = EXEC + ["run", str(path), "--connect", twin.endpoint, "--quiet"]
+            cmd = EXEC + ["run", str(path), "--connect", twin.endpoint, "--quiet", "--no-rrd"]
             p = subprocess.run(cmd + ["--summary", str(summ)], cwd=REPO, capture_output=True)
             assert p.returncode == 0, p.stderr
         finally:
