@@ -1,0 +1,96 @@
+"""Everything selection needs about one task, computed once: clouds, SDF, spheres, frames."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+import torch
+
+from planner.selection.sdf import SDFGrid, build_sdf
+from twin.gripper import gripper_geometry
+from twin.pointcloud import Perception, perceive
+from twin.scene import Scene, build_scene
+
+
+def _t(a) -> torch.Tensor:
+    return torch.as_tensor(np.asarray(a), dtype=torch.float32)
+
+
+@dataclass(frozen=True)
+class SelectionContext:
+    scene: Scene
+    perception: Perception
+    sdf: SDFGrid
+    holding: str  #: arm that picks and hands over
+    receiving: str  #: arm that regrasps and places
+    T_init: torch.Tensor  #: (4, 4) T_world_object at the start
+    T_target: torch.Tensor  #: (4, 4) T_world_object at the goal
+    T_base_world: dict  #: arm -> (4, 4) inverse of the arm's base pose
+    q_home: dict  #: arm -> (6,) tensor
+    spheres: torch.Tensor  #: (K, 4) collision spheres [x, y, z, r] in the grasp frame
+    spheres_coarse: torch.Tensor  #: (Kc, 4) coarser set for gripper-gripper distances
+    tcp_z: float  #: [m]
+    T_flange_grasp: torch.Tensor  #: (4, 4)
+    ho_center: torch.Tensor  #: (3,)
+    ho_half: torch.Tensor  #: (3,)
+    ho_dir: torch.Tensor  #: (3,) handover outward direction d
+    c_min: float
+
+    def to(self, dtype: torch.dtype) -> SelectionContext:
+        """A copy with every tensor cast (float64 for finite-difference checks)."""
+        kw = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, torch.Tensor):
+                kw[f.name] = v.to(dtype)
+            elif isinstance(v, dict) and v and isinstance(next(iter(v.values())), torch.Tensor):
+                kw[f.name] = {k: t.to(dtype) for k, t in v.items()}
+        kw["sdf"] = replace(self.sdf, values=self.sdf.values.to(dtype))
+        # rigid transforms from their float64 sources (a cast would keep float32 rounding)
+        task, cell = self.scene.task, self.scene.cell
+        kw["T_init"] = torch.as_tensor(task.T_world_object_init, dtype=dtype)
+        kw["T_target"] = torch.as_tensor(task.T_world_object_target, dtype=dtype)
+        kw["T_base_world"] = {
+            a: torch.as_tensor(np.linalg.inv(cell.T_world_base(a)), dtype=dtype)
+            for a in self.T_base_world
+        }
+        kw["T_flange_grasp"] = torch.as_tensor(cell.T_flange_grasp, dtype=dtype)
+        return replace(self, **kw)
+
+
+def build_context(
+    task: Scene | str,
+    seed: int = 0,
+    grip_width: float = 0.10,
+    sdf_voxel: float = 0.02,
+    n_object: int = 2048,
+) -> SelectionContext:
+    """grip_width [m]: opening of the gripper spheres used by the collision energies."""
+    scene = build_scene(task) if isinstance(task, str) else task
+    cell = scene.cell
+    per = perceive(scene, n_object=n_object, seed=seed)
+    lo = np.r_[cell.table_center_xy - cell.table_size_xy / 2 - 0.2, -0.15]
+    hi = np.r_[cell.table_center_xy + cell.table_size_xy / 2 + 0.2, 1.2]
+    sdf = build_sdf(per.P_scene, per.N_scene, lo, hi, voxel=sdf_voxel)
+    g = gripper_geometry()
+    H, R = cell.holding_arm, cell.receiving_arm
+    return SelectionContext(
+        scene=scene,
+        perception=per,
+        sdf=sdf,
+        holding=H,
+        receiving=R,
+        T_init=_t(scene.task.T_world_object_init),
+        T_target=_t(scene.task.T_world_object_target),
+        T_base_world={a: _t(np.linalg.inv(cell.T_world_base(a))) for a in (H, R)},
+        q_home={a: _t(cell.home(a)) for a in (H, R)},
+        spheres=_t(g.collision_spheres(grip_width, spacing=0.025)),
+        spheres_coarse=_t(g.collision_spheres(grip_width, spacing=0.045)),
+        tcp_z=g.tcp_z,
+        T_flange_grasp=_t(cell.T_flange_grasp),
+        ho_center=_t(cell.handover_center),
+        ho_half=_t(cell.handover_half_size),
+        ho_dir=_t(cell.handover_direction),
+        c_min=cell.handover_c_min,
+    )

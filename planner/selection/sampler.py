@@ -1,0 +1,147 @@
+"""Algorithm 1 of the method: guided reverse diffusion with annealed MCMC.
+
+PK and PL grasps are denoised in the object frame by the grasp prior (one batch of 2N
+through eps, the object cloud encoded once) and mapped to the world by T_init and T_target;
+HO starts from samples in the handover region and moves by energy gradients only.
+For t > k: plain reverse diffusion. For t <= k: M refinements, each computing mu from eps,
+adding -sum_i lambda_i grad C_i (at mu) and sigma_t z for PK/PL; only the M-th refinement
+advances to t - 1. Modes: full (all gradients), ho (smoothness gradient only into HO),
+noebm (no energy gradients), nomcmc (M = 1).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import torch
+
+from planner.selection.context import SelectionContext
+from planner.selection.energies import (
+    EnergyParams,
+    EnergyWeights,
+    KeyPoseBatch,
+    all_terms,
+)
+from planner.selection.tuple import pose_from_vec, regrasp_pose
+
+MODES = ("full", "ho", "noebm", "nomcmc")
+
+
+@dataclass(frozen=True)
+class SamplerConfig:
+    mode: str = "full"
+    k: int = 3  #: guided steps (the last k of the reverse process)
+    mcmc: int = 5  #: M refinements per guided step
+    pairs: int = 200  #: N tuples
+    seed: int = 0
+    weights: EnergyWeights = field(default_factory=EnergyWeights)
+    params: EnergyParams = field(default_factory=EnergyParams)
+    max_step: float = 0.25  #: cap on one guidance step's norm (x space, per pose)
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}, got '{self.mode}'")
+        if self.k < 0 or self.mcmc < 1 or self.pairs < 1:
+            raise ValueError("k >= 0, mcmc >= 1 and pairs >= 1 are required")
+
+
+@dataclass
+class SamplerOutput:
+    G_pk: torch.Tensor  #: (N, 4, 4) object frame
+    G_pl: torch.Tensor  #: (N, 4, 4) object frame
+    ho: torch.Tensor  #: (N, 4, 4) world
+    batch: KeyPoseBatch  #: the final tuples, world frame
+    terms: dict  #: final energy terms, each (N,)
+    evaluations: int  #: eps calls
+
+
+def _cap(g: torch.Tensor, cap: float) -> torch.Tensor:
+    n = g.norm(dim=-1, keepdim=True)
+    return g * torch.clamp(cap / n.clamp_min(1e-12), max=1.0)
+
+
+def sample_handover(ctx: SelectionContext, n: int, gen: torch.Generator) -> torch.Tensor:
+    """HO vectors (n, 9): TCP uniform in the region, approach within ~45 deg of d."""
+    u = torch.rand(n, 3, generator=gen) * 2 - 1
+    tcp = ctx.ho_center + u * ctx.ho_half
+    z = ctx.ho_dir + 0.6 * torch.randn(n, 3, generator=gen)
+    z = z / z.norm(dim=-1, keepdim=True)
+    x = torch.cross(z, torch.randn(n, 3, generator=gen), dim=-1)
+    x = x / x.norm(dim=-1, keepdim=True)
+    return torch.cat([tcp - ctx.tcp_z * z, x, z], dim=-1)
+
+
+class GuidedSampler:
+    def __init__(self, ctx: SelectionContext, prior, ik, feats=None):
+        self.ctx, self.prior, self.ik = ctx, prior, ik
+        self.feats = feats if feats is not None else prior.encode(ctx.perception.P_object)
+
+    def tuples(self, x_pk, x_pl, v_ho) -> KeyPoseBatch:
+        G_pk = self.prior.to_pose(x_pk, self.feats)
+        G_pl = self.prior.to_pose(x_pl, self.feats)
+        pk, pl = self.ctx.T_init @ G_pk, self.ctx.T_target @ G_pl
+        ho = pose_from_vec(v_ho)
+        rg = regrasp_pose(pk, ho, pl, self.ctx.T_init, self.ctx.T_target)
+        return KeyPoseBatch(G_pk, G_pl, pk, ho, rg, pl)
+
+    def energies(self, x_pk, x_pl, v_ho, cfg: SamplerConfig):
+        """Weighted energies and their gradients (grad_pk, grad_pl, grad_ho) at the inputs."""
+        w, mode = cfg.weights, cfg.mode
+        x_pk = x_pk.detach().requires_grad_(True)
+        x_pl = x_pl.detach().requires_grad_(True)
+        v_ho = v_ho.detach().requires_grad_(True)
+        terms = all_terms(self.ctx, self.tuples(x_pk, x_pl, v_ho), cfg.params, self.ik)
+        other_pkpl = w.grasp_collision * terms["grasp_collision"] + w.regrasp * terms["regrasp"]
+        other_ho = (
+            w.handover_region * terms["handover_region"]
+            + w.handover_orientation * terms["handover_orientation"]
+            + w.handover_collision * terms["handover_collision"]
+        )
+        sm = terms["smooth"]
+        gs_pk, gs_pl, gs_ho = torch.autograd.grad(sm.sum(), [x_pk, x_pl, v_ho], retain_graph=True)
+        go_pk, go_pl = torch.autograd.grad(other_pkpl.sum(), [x_pk, x_pl], retain_graph=True)
+        (go_ho,) = torch.autograd.grad(other_ho.sum(), [v_ho])
+        s_pkpl = 0.0 if mode == "ho" else w.smooth_pkpl
+        g_pk = s_pkpl * gs_pk + go_pk
+        g_pl = s_pkpl * gs_pl + go_pl
+        g_ho = w.smooth_ho * gs_ho + go_ho
+        grads = [torch.nan_to_num(g) for g in (g_pk, g_pl, g_ho)]
+        return {k: v.detach() for k, v in terms.items()}, grads
+
+    @torch.no_grad()
+    def run(self, cfg: SamplerConfig, log: Callable | None = None) -> SamplerOutput:
+        """log(step: int, t: int, m: int, batch, terms | None) is called after every update."""
+        gen = torch.Generator().manual_seed(cfg.seed)
+        sch, N = self.prior.scheduler, cfg.pairs
+        D = self.prior.dim
+        x = torch.randn(2 * N, D, generator=gen)  # PK rows 0..N-1, PL rows N..2N-1
+        v_ho = sample_handover(self.ctx, N, gen)
+        M = 1 if cfg.mode == "nomcmc" else cfg.mcmc
+        guided = cfg.mode != "noebm"
+        evals, step = 0, 0
+        terms = None
+        for t in sch.timesteps:
+            a, ab, sig = sch.alpha[t], sch.alpha_bar[t], sch.sigma[t]
+            reps = M if (t <= cfg.k and guided) else 1
+            for _m in range(reps):
+                eps = self.prior.eps(x, t, self.feats)
+                evals += 1
+                mu = (x - (1 - a) / math.sqrt(1 - ab) * eps) / math.sqrt(a)
+                if t <= cfg.k and guided:
+                    with torch.enable_grad():
+                        terms, (g_pk, g_pl, g_ho) = self.energies(mu[:N], mu[N:], v_ho, cfg)
+                    g = torch.cat([g_pk, g_pl])
+                    mu = mu - _cap(g, cfg.max_step)
+                    v_ho = v_ho - _cap(g_ho, cfg.max_step)
+                z = torch.randn(2 * N, D, generator=gen) if t > 1 else torch.zeros(2 * N, D)
+                x = mu + sig * z
+                step += 1
+                if log is not None:
+                    log(step, t, _m, self.tuples(x[:N], x[N:], v_ho), terms)
+        b = self.tuples(x[:N], x[N:], v_ho)
+        with torch.enable_grad():
+            final = all_terms(self.ctx, b, cfg.params, self.ik)
+        final = {k: v.detach() for k, v in final.items()}
+        return SamplerOutput(b.G_pk, b.G_pl, b.ho, b, final, evals)

@@ -1,0 +1,146 @@
+"""Selection end to end: guided sampling -> exact filter -> ranking -> a typed Selection."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from planner.motion.sequence import KeyPoses
+from planner.selection.context import SelectionContext, build_context
+from planner.selection.filter import STAGES, TupleFilter
+from planner.selection.sampler import GuidedSampler, SamplerConfig
+
+W_CONF, W_PLAN = 0.4, 0.6  #: composite = 0.4 conf_norm + 0.6 (1 - planning_norm)
+
+
+@dataclass
+class Selection:
+    task: str
+    mode: str
+    seed: int
+    settings: dict
+    feasible: bool
+    reason: str = ""  #: why no tuple survived (empty when feasible)
+    key_poses: dict = field(default_factory=dict)  #: "pk","ho","rg","pl" -> (4, 4) list
+    q: dict = field(default_factory=dict)  #: key -> {arm: (6,) list}
+    confidence: dict = field(default_factory=dict)  #: "pk", "pl" discriminator confidence
+    energies: dict = field(default_factory=dict)  #: the chosen tuple's terms
+    composite: float = float("nan")
+    cf: int = 0  #: collision-free (feasible) tuples among the N final candidates
+    n: int = 0
+    lost: dict = field(default_factory=dict)  #: filter stage -> tuples lost there
+    mean_terms: dict = field(default_factory=dict)  #: batch means of every term
+    timings: dict = field(default_factory=dict)  #: [s] context, sample, filter, rank, total
+
+    def keyposes(self) -> KeyPoses:
+        return KeyPoses(**{k: np.array(v) for k, v in self.key_poses.items()})
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), indent=1)
+
+    def save(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+        tmp.write_text(self.to_json() + "\n")
+        tmp.replace(path)
+        return path
+
+
+def orthonormal(T: np.ndarray) -> np.ndarray:
+    """Float64 rigid transforms (N, 4, 4) from float32 ones: Gram-Schmidt, approach axis first
+    (the analytic IK wants rotations orthonormal to 1e-9)."""
+    T = np.asarray(T, dtype=float).copy()
+    z = T[:, :3, 2] / np.linalg.norm(T[:, :3, 2], axis=1, keepdims=True)
+    x = T[:, :3, 0] - (T[:, :3, 0] * z).sum(1, keepdims=True) * z
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    T[:, :3, 0], T[:, :3, 1], T[:, :3, 2] = x, np.cross(z, x), z
+    T[:, 3] = [0, 0, 0, 1]
+    return T
+
+
+def _norm(v: np.ndarray) -> np.ndarray:
+    lo, hi = np.min(v), np.max(v)
+    return np.zeros_like(v) if hi - lo < 1e-12 else (v - lo) / (hi - lo)
+
+
+class Selector:
+    """Holds the models and a task context; `select(cfg)` runs one selection."""
+
+    def __init__(self, task, prior=None, ik=None, disc=None, ctx: SelectionContext | None = None):
+        from planner.grasp import Discriminator, GraspPrior
+        from planner.kinematics import SubnetIK
+
+        t0 = time.perf_counter()
+        self.ctx = ctx or build_context(task)
+        self.prior = prior or GraspPrior.load()
+        self.ik = ik or SubnetIK.load(T_flange_grasp=self.ctx.scene.cell.T_flange_grasp)
+        self.disc = disc or Discriminator.load()
+        self.sampler = GuidedSampler(self.ctx, self.prior, self.ik)
+        self.filter = TupleFilter(self.ctx.scene, self.ctx.perception.P_object)
+        self.context_s = time.perf_counter() - t0
+
+    def select(self, cfg: SamplerConfig, log=None) -> Selection:
+        t0 = time.perf_counter()
+        out = self.sampler.run(cfg, log=log)
+        t1 = time.perf_counter()
+        b = out.batch
+        W = {k: orthonormal(getattr(b, k).detach().numpy()) for k in ("pk", "ho", "rg", "pl")}
+        fr = self.filter.run(W["pk"], W["ho"], W["rg"], W["pl"])
+        t2 = time.perf_counter()
+        terms = {k: v.numpy().astype(float) for k, v in out.terms.items()}
+        P = self.ctx.perception.P_object
+        G = np.concatenate([out.G_pk.numpy(), out.G_pl.numpy()]).astype(np.float32)
+        conf = self.disc.score(P, G, seed=cfg.seed)
+        N = cfg.pairs
+        conf_pk, conf_pl = conf[:N], conf[N:]
+        sel = Selection(
+            task=self.ctx.scene.task.name,
+            mode=cfg.mode,
+            seed=cfg.seed,
+            settings={"k": cfg.k, "mcmc": cfg.mcmc, "pairs": N, "weights": cfg.weights.as_dict()},
+            feasible=fr.cf > 0,
+            cf=fr.cf,
+            n=N,
+            lost=fr.lost,
+            mean_terms={k: float(v.mean()) for k, v in terms.items()}
+            | {"conf": float(conf.mean())},
+        )
+        if fr.cf > 0:
+            idx = np.flatnonzero(fr.feasible)
+            planning = terms["smooth"][idx] + terms["regrasp"][idx]
+            c = (conf_pk[idx] + conf_pl[idx]) / 2
+            comp = W_CONF * _norm(c) + W_PLAN * (1 - _norm(planning))
+            best = int(idx[np.argmax(comp)])
+            H, R = self.ctx.holding, self.ctx.receiving
+            qs = fr.q[best]
+            sel.key_poses = {k: W[k][best].tolist() for k in ("pk", "ho", "rg", "pl")}
+            sel.q = {"pk": {H: qs["pk"].tolist()}, "ho": {H: qs["ho"].tolist()},
+                     "rg": {R: qs["rg"].tolist()}, "pl": {R: qs["pl"].tolist()}}  # fmt: skip
+            sel.confidence = {"pk": float(conf_pk[best]), "pl": float(conf_pl[best])}
+            sel.energies = {k: float(v[best]) for k, v in terms.items()}
+            sel.composite = float(comp.max())
+        else:
+            worst = max(STAGES, key=lambda s: fr.lost[s])
+            sel.reason = (
+                f"no feasible tuple among {N}: lost per filter "
+                + ", ".join(f"{s} {fr.lost[s]}" for s in STAGES if fr.lost[s])
+                + f" (most at {worst})"
+            )
+        t3 = time.perf_counter()
+        sel.timings = {"context_s": self.context_s, "sample_s": t1 - t0, "filter_s": t2 - t1,
+                       "rank_s": t3 - t2, "total_s": t3 - t0}  # fmt: skip
+        return sel
+
+
+def select(task, cfg: SamplerConfig | None = None, threads: int | None = None, log=None):
+    """One-shot selection for a task name or path."""
+    if threads:
+        torch.set_num_threads(threads)
+    return Selector(task).select(cfg or SamplerConfig(), log=log)
