@@ -61,6 +61,12 @@ train-grasp: $(STAMP) ## generate grasp data and train the grasp prior (<= 60 mi
 grasp-bench: $(STAMP) ## grasp prior benchmark -> results/grasp_bench.*
 	$(PY) -m planner.grasp.bench
 
+select-bench: $(STAMP) ## selection modes vs ReorientBot -> results/select_bench.*
+	$(PY) -m planner.selection.bench
+
+motion-bench: $(STAMP) ## motion generation time per task -> results/motion_bench.*
+	$(PY) -m planner.motion.bench
+
 exec-bench: $(STAMP) ## streaming jitter and latency over Zenoh -> results/exec_bench.*
 	$(PY) -m executor.bench
 

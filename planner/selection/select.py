@@ -37,6 +37,7 @@ class Selection:
     lost: dict = field(default_factory=dict)  #: filter stage -> tuples lost there
     mean_terms: dict = field(default_factory=dict)  #: batch means of every term
     timings: dict = field(default_factory=dict)  #: [s] context, sample, filter, rank, total
+    alternatives: list = field(default_factory=list)  #: next-best survivors' key poses
 
     def keyposes(self) -> KeyPoses:
         return KeyPoses(**{k: np.array(v) for k, v in self.key_poses.items()})
@@ -117,7 +118,11 @@ class Selector:
             planning = terms["smooth"][idx] + terms["regrasp"][idx]
             c = (conf_pk[idx] + conf_pl[idx]) / 2
             comp = W_CONF * _norm(c) + W_PLAN * (1 - _norm(planning))
-            best = int(idx[np.argmax(comp)])
+            order = idx[np.argsort(-comp)]
+            best = int(order[0])
+            sel.alternatives = [
+                {k: W[k][j].tolist() for k in ("pk", "ho", "rg", "pl")} for j in order[1:10]
+            ]
             H, R = self.ctx.holding, self.ctx.receiving
             qs = fr.q[best]
             sel.key_poses = {k: W[k][best].tolist() for k in ("pk", "ho", "rg", "pl")}
