@@ -38,6 +38,7 @@ class ExecConfig:
     stale_lockstep_s: float = 2.0  #: [s] lockstep: the twin may be descheduled on a busy box
     ready_timeout: float = 15.0  #: [s] wait for the robots' liveliness and state
     gripper_timeout: float = 4.0  #: [s] stream time allowed for one gripper command
+    gripper_settle_s: float = 0.2  #: [s] hold still after a gripper reports done
     window: int = 3  #: lockstep: setpoints sent ahead of the last applied one
     progress_every: float = 2.0  #: [s] of stream time between progress lines (0: none)
 
@@ -212,6 +213,8 @@ class _Stream:
         while not all(done(a) for a in ph.arms):
             if self.k >= limit:
                 raise Abort(f"gripper of {'+'.join(ph.arms)} did not finish '{ph.name}' in time")
+            self.send()
+        for _ in range(int(round(self.cfg.gripper_settle_s / DT))):  # let the grip force settle
             self.send()
         self.window = self.cfg.window
         for a in ph.arms:

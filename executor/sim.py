@@ -107,13 +107,12 @@ def render_snapshots(task: str, snapshots, out_dir: Path) -> list[Path]:
 
 
 def _copy_plan(plan_path: Path, out: Path) -> None:
+    """plan.json + plan.npz in the run folder (arrays_file pointing at the copy)."""
     doc = json.loads(plan_path.read_text())
     npz = plan_path.with_name(doc.get("arrays_file", plan_path.with_suffix(".npz").name))
-    shutil.copy2(npz, out / npz.name)
-    shutil.copy2(plan_path, out / "plan.json")
-    if npz.name != "plan.npz":  # keep the copy self-consistent
-        doc["arrays_file"] = npz.name
-        (out / "plan.json").write_text(json.dumps(doc, indent=1) + "\n")
+    shutil.copy2(npz, out / "plan.npz")
+    doc["arrays_file"] = "plan.npz"
+    (out / "plan.json").write_text(json.dumps(doc, indent=1) + "\n")
 
 
 def run_sim(

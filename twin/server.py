@@ -50,6 +50,7 @@ class TwinArm:
         self.cmd_time = 0.0
         self.width_prev = twin.gripper_width(arm)
         self.width_speed = 0.0
+        self.close_done = False
 
     def read(self) -> Reading:
         tw = self.twin
@@ -69,6 +70,7 @@ class TwinArm:
 
     def gripper(self, cmd: P.GripperCommand) -> None:
         self.cmd, self.cmd_time = cmd, self.twin.time
+        self.close_done = False
         self.twin.gripper(self.arm, cmd.close, cmd.width)
 
     def after_step(self) -> None:
@@ -83,9 +85,13 @@ class TwinArm:
         w = self.width_prev
         settled = self.twin.time - self.cmd_time >= GRIP_MIN_TIME
         if c.close:
-            done = settled and self.width_speed < GRIP_STALL_SPEED
-            f = P.GripperFlag.DONE if done else P.GripperFlag.MOVING
-            if done and w > GRIP_EMPTY_WIDTH:
+            # done once the fingers stalled; from then on HELD while they stay apart (the
+            # width wobbles a little when the held object swings: that is not a drop)
+            self.close_done = self.close_done or (settled and self.width_speed < GRIP_STALL_SPEED)
+            if not self.close_done:
+                return int(P.GripperFlag.MOVING)
+            f = P.GripperFlag.DONE
+            if w > GRIP_EMPTY_WIDTH:
                 f |= P.GripperFlag.HELD
             return int(f)
         target = self.stroke if c.width is None else c.width

@@ -65,10 +65,21 @@ def twin_lockstep():
 
 @pytest.fixture(scope="session")
 def cup_plan_path(tmp_path_factory):
+    """Left arm only: pick, carry 12 cm, place (short; for fault and determinism tests)."""
     from cup_plan import build_cup_plan
 
     path = tmp_path_factory.mktemp("plan") / "plan.json"
     build_cup_plan(path)
+    return path
+
+
+@pytest.fixture(scope="session")
+def cup_handover_plan_path(tmp_path_factory):
+    """The whole sequence on cup: pick, handover, regrasp, place on the task's target."""
+    from cup_plan import build_cup_handover_plan
+
+    path = tmp_path_factory.mktemp("plan") / "handover.json"
+    build_cup_handover_plan(path)
     return path
 
 

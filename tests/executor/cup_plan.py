@@ -133,3 +133,157 @@ def build_cup_plan(path, shift=(0.12, 0.0, 0.0), speed: float = 0.4) -> Plan:
     )
     write_plan(plan, path)
     return plan
+
+
+def _rz(deg: float) -> np.ndarray:
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s], [s, c]]
+    return T
+
+
+def _wrap_near(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Joints (except the elbow, range +-pi) shifted by 2 pi k to lie nearest to ref."""
+    out = q.copy()
+    for j in (0, 1, 3, 4, 5):
+        out[j] = ref[j] + (q[j] - ref[j] + np.pi) % (2 * np.pi) - np.pi
+    return out
+
+
+def _ik_any(tw, arm, T, seeds, ref=None) -> np.ndarray:
+    """IK from several seeds (plus a grid of wrist variants of the first); the solution
+    closest (joints wrapped) to `ref` (default: the first seed)."""
+    from twin.numik import solve_site_ik
+
+    ix = tw.scene.arms[arm]
+    ref = seeds[0] if ref is None else ref
+    grid = [
+        seeds[0] + np.array([dp, 0, 0, w1, w2, 0])
+        for dp in (0.0, 0.6, -0.6)
+        for w1 in (0.0, -np.pi / 2, np.pi / 2)
+        for w2 in (0.0, np.pi / 2, -np.pi / 2, np.pi)
+    ]
+    best = None
+    for q0 in list(seeds) + grid:
+        qpos = tw.data.qpos.copy()
+        qpos[ix.qpos] = q0
+        q, res = solve_site_ik(tw.model, ix.grasp_site, ix.qpos, ix.dof, T, qpos, iters=300)
+        if res < 1e-6:
+            q = _wrap_near(q, ref)
+            d = float(np.sum(np.abs(q - ref) / UR12E_VMAX))
+            if best is None or d < best[0]:
+                best = (d, q)
+    assert best is not None, f"no IK solution for {arm}"
+    return best[1]
+
+
+def build_cup_handover_plan(path, speed: float = 0.4) -> Plan:
+    """The whole sequence on `cup`: the left arm picks the lying cup, presents it in the
+    handover region (turned 180 deg about the vertical), the right arm regrasps it from the
+    side at its mouth end, the left lets go, and the right stands it upright on the target.
+    The goal is the task's own target (no object_goal override)."""
+    tw = Twin("cup")
+    cell = tw.scene.cell
+    home = {a: cell.home(a) for a in ("left", "right")}
+    T_init, T_target = tw.object_pose(), tw.scene.task.T_world_object_target.copy()
+    G = grasp_cup(tw)
+    G_flip = G.copy()
+    G_flip[:3, :2] *= -1
+    G = min(
+        (G, G_flip),
+        key=lambda g: np.max(np.abs(arm_ik(tw, "left", g, home["left"]) - home["left"])),
+    )
+    up = np.array([0.0, 0.0, 1.0])
+
+    def at(T, dp):
+        T = T.copy()
+        T[:3, 3] += dp
+        return T
+
+    # object pose at the handover: cup axis centre at the region centre, turned 180 deg
+    axis_c = np.array([-0.0042, 0.0, 0.0093])  # cup axis midpoint in the object frame
+    T_ho = _rz(180.0) @ T_init
+    T_ho[:3, 3] = cell.handover_center - T_ho[:3, :3] @ axis_c
+    g_ho_left = T_ho @ np.linalg.inv(T_init) @ G
+    # the right's grasp in the object frame: approach +x_obj (away from the handle), close
+    # along y_obj, at the mouth end
+    X = np.eye(4)
+    X[:3, :3] = np.array([[0, 0, 1.0], [1.0, 0, 0], [0, 1.0, 0]])
+    X[:3, 3] = np.array([-0.0042, 0.0, 0.0393]) - 0.19 * np.array([1.0, 0, 0])
+    g_rg = T_ho @ X
+    g_pl = at(T_target @ X, 0.003 * up)
+    a_rg = g_rg[:3, 2]
+    pre_rg = at(g_rg, -0.10 * a_rg)
+    a_pl = g_pl[:3, 2]
+
+    pre, lift = at(G, 0.10 * up), at(G, 0.15 * up)
+    q_pre = arm_ik(tw, "left", pre, home["left"])
+    phases = [joint_phase("left home -> pre-pick", "move", {"left": (home["left"], q_pre)}, speed)]
+    phases.append(cartesian_phase(tw, "approach cup", "approach", "left", q_pre, pre, G, 1.0))
+    q_pk = phases[-1].q["left"][-1]
+    phases.append(Phase(name="pick", kind="grip", arms=("left",)))
+    phases.append(cartesian_phase(tw, "lift cup", "lift", "left", q_pk, G, lift, 1.2))
+    q = phases[-1].q["left"][-1]
+    seeds = [q + np.array([0, 0, 0, 0, 0, s]) for s in (np.pi, -np.pi)] + [q]
+    q_hoL = _ik_any(tw, "left", g_ho_left, seeds)
+    q_pre_rg = _ik_any(tw, "right", pre_rg, [home["right"]])
+    phases.append(
+        joint_phase(
+            "present cup / right to pre-regrasp",
+            "move",
+            {"left": (q, q_hoL), "right": (home["right"], q_pre_rg)},
+            speed,
+        )
+    )
+    phases.append(
+        cartesian_phase(tw, "right approach", "approach", "right", q_pre_rg, pre_rg, g_rg, 1.0)
+    )
+    q_rg = phases[-1].q["right"][-1]
+    phases.append(Phase(name="regrasp", kind="grip", arms=("right",)))
+    phases.append(Phase(name="left lets go", kind="release", arms=("left",), width=0.12))
+    phases.append(
+        cartesian_phase(
+            tw, "left retreat", "retreat", "left", q_hoL, g_ho_left, at(g_ho_left, 0.1 * up), 0.8
+        )
+    )
+    q = phases[-1].q["left"][-1]
+    pl_hi = at(g_pl, 0.12 * up)
+    q_plhi = _ik_any(tw, "right", pl_hi, [q_rg, home["right"]])
+    phases.append(
+        joint_phase(
+            "left home / right carries to the target",
+            "move",
+            {"left": (q, home["left"]), "right": (q_rg, q_plhi)},
+            speed,
+        )
+    )
+    phases.append(
+        cartesian_phase(tw, "put cup down", "approach", "right", q_plhi, pl_hi, g_pl, 1.2)
+    )
+    q_pl = phases[-1].q["right"][-1]
+    phases.append(Phase(name="place", kind="release", arms=("right",), width=0.12))
+    away = at(g_pl, -0.10 * a_pl)
+    phases.append(cartesian_phase(tw, "right retreat", "retreat", "right", q_pl, g_pl, away, 0.8))
+    q = phases[-1].q["right"][-1]
+    clear = at(away, 0.2 * up)  # well above the cup before the wrist swings home
+    phases.append(cartesian_phase(tw, "right clear", "retreat", "right", q, away, clear, 1.0))
+    q = phases[-1].q["right"][-1]
+    phases.append(joint_phase("right home", "move", {"right": (q, home["right"])}, speed))
+    plan = Plan(
+        task="cup",
+        task_hash=task_hash(tw.scene.task.spec_xml),
+        seed=0,
+        settings={"planner": "scripted handover test plan"},
+        scores={"candidates": [{"step": 0, "T_world_grasp": [G.tolist()], "energies": {"e": 1}}]},
+        key_poses={"pk": G, "ho": g_ho_left, "rg": g_rg, "pl": g_pl},
+        key_configs={
+            "pk": {"left": q_pk},
+            "ho": {"left": q_hoL},
+            "rg": {"right": q_rg},
+            "pl": {"right": q_pl},
+        },
+        q_start=home,
+        phases=phases,
+    )
+    write_plan(plan, path)
+    return plan

@@ -35,22 +35,21 @@ def _measured_rows(rrd, arm="left") -> np.ndarray:
     return np.array(qs)
 
 
-def test_cup_plan_lockstep_end_to_end(cup_plan_path, twin_lockstep, tmp_path):
+def test_cup_handover_lockstep_end_to_end(cup_handover_plan_path, twin_lockstep, tmp_path):
+    """grasp -> handover -> regrasp -> place on cup's target, over Zenoh, recorded."""
     rrd, summ = tmp_path / "rec.rrd", tmp_path / "summary.json"
-    cmd = EXEC + ["run", str(cup_plan_path), "--connect", twin_lockstep.endpoint]
+    cmd = EXEC + ["run", str(cup_handover_plan_path), "--connect", twin_lockstep.endpoint]
     cmd += ["--rrd", str(rrd), "--summary", str(summ), "--quiet"]
-    p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=180)
+    p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=240)
     assert p.returncode == 0, p.stdout + p.stderr
     assert "completed" in p.stdout
     m = json.loads(summ.read_text())
     assert m["clock"] == "lockstep" and m["completed"] and not m["dropped"]
+    assert m["goal"] == "task target"
     assert m["final_pos_err_m"] < 0.02 and m["final_angle_err_deg"] < 15.0, m
     assert m["exec_success"] is True
     assert m["dropped_messages"] == {"left": 0, "right": 0}
-    plan = read_plan(cup_plan_path)
-    goal = np.array(plan.settings["object_goal"])
-    T0 = read_plan(cup_plan_path).key_poses["pk"]  # the cup was picked ~12 cm from the goal
-    assert np.linalg.norm(goal[:2, 3] - T0[:2, 3]) > 0.1
+    plan = read_plan(cup_handover_plan_path)
     ents = _entities(rrd)
     expected = [
         "/world/static/table_1",
@@ -59,6 +58,7 @@ def test_cup_plan_lockstep_end_to_end(cup_plan_path, twin_lockstep, tmp_path):
         "/world/bodies/left.wrist_3_link",
         "/world/bodies/right.gripper.finger_left",
         "/world/plan/left/tcp",
+        "/world/plan/right/tcp",
         "/planner/candidates",
         "/planner/energies/e",
         "/events",
@@ -70,8 +70,9 @@ def test_cup_plan_lockstep_end_to_end(cup_plan_path, twin_lockstep, tmp_path):
     assert not missing, f"missing {missing}; have {sorted(ents)[:40]}"
     assert ents["/joints/left/measured"] == m["ticks"]
     assert ents["/world/bodies/object"] >= m["ticks"] // 10 - 2
-    q = _measured_rows(rrd)
-    np.testing.assert_allclose(q[-1], plan.q_end()["left"], atol=0.01)
+    assert ents["/events"] >= 2 + 4  # start, end and the four gripper events
+    for a in ("left", "right"):
+        np.testing.assert_allclose(_measured_rows(rrd, a)[-1], plan.q_end()[a], atol=0.01)
 
 
 def test_refuses_wrong_start(cup_plan_path, twin_lockstep, tmp_path):
@@ -231,9 +232,10 @@ def test_malformed_messages_are_dropped_and_counted(raw_client_factory):
     assert "dropped" in out
 
 
-def test_sim_writes_a_run_folder(cup_plan_path, tmp_path):
+def test_sim_writes_a_run_folder(cup_handover_plan_path, tmp_path):
     out = tmp_path / "run"
-    cmd = EXEC + ["sim", "cup", "--plan", str(cup_plan_path), "--lockstep", "--out", str(out)]
+    plan = str(cup_handover_plan_path)
+    cmd = EXEC + ["sim", "cup", "--plan", plan, "--lockstep", "--out", str(out)]
     p = subprocess.run(cmd + ["--quiet"], cwd=REPO, capture_output=True, text=True, timeout=240)
     assert p.returncode == 0, p.stdout + p.stderr
     for f in ("plan.json", "plan.npz", "recording.rrd", "metrics.json", "twin.log"):
@@ -242,9 +244,9 @@ def test_sim_writes_a_run_folder(cup_plan_path, tmp_path):
     for k in ("final_pos_err_m", "final_angle_err_deg", "dropped", "exec_success"):
         assert k in m
     assert m["exec_success"] is True
-    assert read_plan(out / "plan.json").duration == read_plan(cup_plan_path).duration
+    assert read_plan(out / "plan.json").duration == read_plan(plan).duration
     shots = sorted(x.name for x in (out / "snapshots").glob("*.png"))
-    assert shots == ["pick.png", "place.png"]  # this plan has no handover
+    assert shots == ["handover.png", "pick.png", "place.png"]
     assert (out / "snapshots" / "pick.png").read_bytes()[:4] == b"\x89PNG"
     assert "twin stopped" in (out / "twin.log").read_text()  # the child was shut down
 
