@@ -1,0 +1,58 @@
+"""Failure paths of motion generation: near-singular paths, OMPL failures at the CLI."""
+
+import numpy as np
+import pytest
+
+import planner.__main__ as cli
+from planner.kinematics import AnalyticIK, fk_np
+from planner.motion.cartesian import CartesianError, track_line
+from planner.motion.keyconfig import IKRefiner
+from planner.motion.sequence import MotionError, SequencePlanner
+from planner.motion.timing import time_path
+from twin.cell import UR12E_VMAX
+from twin.scene import build_scene
+
+
+def test_cartesian_path_through_a_near_singular_configuration():
+    """Wrist nearly singular (wrist_2 = 1 mrad): tracking stays bounded or fails cleanly."""
+    scene = build_scene("cup")
+    arm = "left"
+    q0 = np.array([0.2, -1.4, 1.6, -1.8, 1e-3, 0.3])
+    T_wb = scene.cell.T_world_base(arm)
+    T1 = fk_np(q0[None], T_wb, scene.cell.T_flange_grasp)[0]
+    T0 = T1.copy()
+    T0[:3, 3] -= 0.05 * T1[:3, 2]  # 5 cm back along the approach, through the singularity
+    ref = IKRefiner(scene, arm)
+    qpos = scene.model.key("home").qpos.copy()
+    # start configuration reaching T0: the analytic branch nearest q0
+    sol = AnalyticIK(scene.cell.T_flange_grasp).solve((np.linalg.inv(T_wb) @ T0)[None], q0[None])
+    cands = sol.q[0][sol.ok[0]]
+    q_start = cands[np.argmin(np.abs(cands - q0).sum(1))]
+    try:
+        W = track_line(ref, qpos, q_start, T0, T1, "near singular")
+    except CartesianError as e:
+        assert "near singular" in str(e)  # a clear, named failure is acceptable
+        print(f"tracking refused: {e}")
+        return
+    print(f"tracked through the near-singular wrist: {len(W)} waypoints")
+    assert np.all(np.isfinite(W)) and np.abs(np.diff(W, axis=0)).max() <= 0.1
+    tr = time_path(W, 0.5 * UR12E_VMAX, np.full(6, 3.0))
+    assert np.all(np.isfinite(tr.q)) and np.abs(tr.qd).max() <= 0.5 * UR12E_VMAX.max() + 1e-9
+    T_end = fk_np(W[-1][None], T_wb, scene.cell.T_flange_grasp)[0]
+    assert np.linalg.norm(T_end[:3, 3] - T1[:3, 3]) < 1e-3
+
+
+def test_motion_failure_exits_3_and_writes_nothing(tmp_path, monkeypatch, capsys):
+    def fail(self, key):
+        raise MotionError("segment 'left lift -> handover': OMPL RRTConnect found no path in 2.0 s")
+
+    monkeypatch.setattr(SequencePlanner, "plan", fail)
+    out = tmp_path / "plan.json"
+    rc = cli.main(["plan", "cup", "--pairs", "24", "--k", "1", "--mcmc", "1", "-o", str(out)])
+    err = capsys.readouterr().err
+    if rc == cli.EXIT_INFEASIBLE:
+        pytest.skip("no feasible tuple in this tiny batch; the motion path was not reached")
+    assert rc == cli.EXIT_MOTION
+    assert "left lift -> handover" in err and "no path" in err
+    assert not out.exists() and not out.with_suffix(".npz").exists()
+    assert not list(tmp_path.iterdir())  # nothing half-written

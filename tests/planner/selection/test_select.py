@@ -1,0 +1,82 @@
+"""Selection end to end on small batches: determinism, modes, infeasible targets."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner.selection import MODES, SamplerConfig, Selector
+
+ROOT = Path(__file__).resolve().parents[3]
+SMALL = dict(pairs=48, k=2, mcmc=2)
+
+
+@pytest.fixture(scope="module")
+def cup():
+    return Selector("cup")
+
+
+def test_same_seed_same_selection(cup):
+    a = cup.select(SamplerConfig(seed=3, **SMALL))
+    b = cup.select(SamplerConfig(seed=3, **SMALL))
+    c = cup.select(SamplerConfig(seed=4, **SMALL))
+    assert a.key_poses == b.key_poses and a.cf == b.cf and a.mean_terms == b.mean_terms
+    assert a.mean_terms != c.mean_terms
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_every_mode_runs_and_reports(cup, mode):
+    s = cup.select(SamplerConfig(mode=mode, seed=0, **SMALL))
+    assert s.mode == mode and s.n == SMALL["pairs"]
+    assert sum(s.lost.values()) + s.cf == s.n
+    assert set(s.timings) >= {"sample_s", "filter_s", "total_s"}
+    if s.feasible:
+        assert set(s.key_poses) == {"pk", "ho", "rg", "pl"}
+        assert 0.0 <= s.confidence["pk"] <= 1.0 and 0.0 <= s.confidence["pl"] <= 1.0
+        T = np.array(s.key_poses["pk"])
+        np.testing.assert_allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-9)
+
+
+def test_guidance_moves_the_handover_into_its_region(cup):
+    e_no = cup.select(SamplerConfig(mode="noebm", seed=1, **SMALL)).mean_terms
+    e_full = cup.select(SamplerConfig(mode="full", seed=1, **SMALL)).mean_terms
+    # noebm leaves HO where it was sampled; full pulls PK/PL out of the scene
+    assert e_full["grasp_collision"] <= e_no["grasp_collision"]
+
+
+UNREACHABLE = """<mujoco><worldbody>
+<body name="object" pos="-0.3 0.6 0.03"><freejoint/><geom type="box" size="0.03 0.03 0.03"/></body>
+<body name="target" mocap="true" pos="0 0.95 1.45" quat="0.7071 0.7071 0 0"/>
+</worldbody></mujoco>"""
+
+
+def test_unreachable_target_says_why(tmp_path):
+    path = tmp_path / "far_target.xml"
+    path.write_text(UNREACHABLE)
+    s = Selector(str(path)).select(SamplerConfig(seed=0, **SMALL))
+    assert not s.feasible and s.cf == 0
+    assert "no feasible tuple" in s.reason and "pl_ik" in s.reason
+    assert s.lost["pl_ik"] > 0
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "planner",
+            "select",
+            str(path),
+            "--pairs",
+            "16",
+            "--k",
+            "1",
+            "--mcmc",
+            "1",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 4, r.stderr
+    assert "no feasible tuple" in r.stdout and "Traceback" not in r.stderr
