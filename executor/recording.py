@@ -54,42 +54,34 @@ def _ent(name: str) -> str:
 
 
 def log_geom(rec: rr.RecordingStream, path: str, m: mujoco.MjModel, g: int, pos, quat_wxyz):
-    """One MuJoCo geom as a static rerun primitive at (pos, quat) in its parent entity."""
+    """One MuJoCo geom as a static, solid rerun primitive at (pos, quat) in its parent."""
     t, size = m.geom_type[g], m.geom_size[g]
     rgba = np.clip(m.geom_rgba[g], 0, 1)
-    color = [(rgba * 255).astype(np.uint8)]
-    q = rr.Quaternion(xyzw=xyzw(quat_wxyz))
+    style = {"colors": [(rgba * 255).astype(np.uint8)], "fill_mode": "solid"}
+    q = [rr.Quaternion(xyzw=xyzw(quat_wxyz))]
     G = mujoco.mjtGeom
     if t == G.mjGEOM_BOX:
-        prim_fill = rr.Boxes3D(
-            half_sizes=[size], centers=[pos], quaternions=[q], colors=color, fill_mode="solid"
-        )
+        prim = rr.Boxes3D(half_sizes=[size], centers=[pos], quaternions=q, **style)
     elif t == G.mjGEOM_SPHERE:
-        prim_fill = rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], centers=[pos], colors=color)
+        prim = rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], centers=[pos], **style)
     elif t == G.mjGEOM_ELLIPSOID:
-        prim_fill = rr.Ellipsoids3D(half_sizes=[size], centers=[pos], quaternions=[q], colors=color)
+        prim = rr.Ellipsoids3D(half_sizes=[size], centers=[pos], quaternions=q, **style)
     elif t == G.mjGEOM_CYLINDER:
-        prim_fill = rr.Cylinders3D(
-            lengths=[2 * size[1]], radii=[size[0]], centers=[pos], quaternions=[q], colors=color
+        prim = rr.Cylinders3D(
+            lengths=[2 * size[1]], radii=[size[0]], centers=[pos], quaternions=q, **style
         )
     elif t == G.mjGEOM_CAPSULE:
         R = np.zeros(9)
         mujoco.mju_quat2Mat(R, np.asarray(quat_wxyz, float))
         base = np.asarray(pos) - R.reshape(3, 3)[:, 2] * size[1]  # rerun capsules start at 0
-        prim_fill = rr.Capsules3D(
-            lengths=[2 * size[1]],
-            radii=[size[0]],
-            translations=[base],
-            quaternions=[q],
-            colors=color,
+        prim = rr.Capsules3D(
+            lengths=[2 * size[1]], radii=[size[0]], translations=[base], quaternions=q, **style
         )
     elif t == G.mjGEOM_PLANE:
         return
-    else:  # meshes and the rest: a bounding box
-        prim_fill = rr.Boxes3D(
-            half_sizes=[m.geom_aabb[g][3:]], centers=[pos], quaternions=[q], colors=color
-        )
-    rec.log(path, prim_fill, static=True)
+    else:  # meshes and the rest: their bounding box
+        prim = rr.Boxes3D(half_sizes=[m.geom_aabb[g][3:]], centers=[pos], quaternions=q, **style)
+    rec.log(path, prim, static=True)
 
 
 def _visual(m: mujoco.MjModel, g: int) -> bool:
