@@ -10,7 +10,6 @@ Exit codes: 0 completed, 1 aborted during execution, 2 bad input (plan, task),
 from __future__ import annotations
 
 import argparse
-import json
 import signal
 import sys
 
@@ -104,12 +103,6 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
-
-
-def write_summary(path, summary: dict) -> None:
-    if path:
-        with open(path, "w") as f:
-            json.dump(summary, f, indent=1)
 
 
 if __name__ == "__main__":

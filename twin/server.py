@@ -279,14 +279,20 @@ def add_serve_parser(subparsers) -> None:
 
 
 def _serve(args) -> int:
-    server = TwinServer(
-        args.task,
-        listen=args.listen,
-        prefix=args.prefix,
-        lockstep=args.lockstep,
-        setpoint_timeout=args.setpoint_timeout,
-        lease_ms=args.lease_ms,
-    )
+    import zenoh
+
+    try:
+        server = TwinServer(
+            args.task,
+            listen=args.listen,
+            prefix=args.prefix,
+            lockstep=args.lockstep,
+            setpoint_timeout=args.setpoint_timeout,
+            lease_ms=args.lease_ms,
+        )
+    except zenoh.ZError as e:
+        print(f"error: cannot listen on {args.listen}: {str(e).split(' at ')[0]}", file=sys.stderr)
+        return 3
 
     def _stop(*_):
         server.stop_event.set()
