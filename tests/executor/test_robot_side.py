@@ -4,7 +4,7 @@ import threading
 import time
 
 import numpy as np
-from conftest import RawClient, free_port
+from exec_helpers import RawClient, free_port
 
 from twin import protocol as P
 from twin.robot_side import ArmServer, Reading, run_realtime
