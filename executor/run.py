@@ -150,7 +150,7 @@ class _Stream:
         k, L, sid, w = self.k, self.link, self.link.session_id, self.window
         ok = L.wait_for(
             lambda: (
-                k < w
+                k < max(w, 1)
                 or any(not x.alive for x in L.arms.values())
                 or all(
                     x.state.session == sid and x.state.applied_seq >= k - w for x in L.arms.values()

@@ -301,3 +301,60 @@ def test_sim_ctrl_c_stops_the_twin_and_keeps_the_recording(cup_plan_path, tmp_pa
 
     RrdReader(str(out / "recording.rrd")).store()  # complete, with footer
     assert json.loads((out / "metrics.json").read_text())["completed"] is False
+
+
+def _run_plan(plan, path, endpoint, tmp_path):
+    write_plan(plan, path)
+    summ = tmp_path / (path.stem + "-summary.json")
+    cmd = EXEC + ["run", str(path), "--connect", endpoint, "--quiet", "--no-rrd"]
+    p = subprocess.run(cmd + ["--summary", str(summ)], cwd=REPO, capture_output=True, text=True)
+    return p, json.loads(summ.read_text())
+
+
+def test_aborts_on_empty_grip_and_on_tracking_error(cup_plan_path, twin_lockstep, tmp_path):
+    from planner.plan import Phase
+
+    plan = read_plan(cup_plan_path)
+    plan.phases = [Phase(name="grip air", kind="grip", arms=("left",))]
+    p, m = _run_plan(plan, tmp_path / "air.json", twin_lockstep.endpoint, tmp_path)
+    assert p.returncode == 1 and "gripper of 'left' closed on nothing" in p.stderr, p.stderr
+    # 1.4x the pan velocity limit: every step passes the robot's step check (1.5x), but the
+    # servo cannot follow, so the tracking error grows until the executor aborts
+    q0 = plan.q_start["left"]
+    t = np.arange(251) * 0.002
+    v = np.r_[1.4 * 2.094, np.zeros(5)]
+    ph = Phase(name="too fast", kind="move", arms=("left",), t=t)
+    ph.q["left"] = q0 + t[:, None] * v
+    ph.qd["left"] = np.tile(v, (len(t), 1))
+    plan.phases = [ph]
+    p, m = _run_plan(plan, tmp_path / "fast.json", twin_lockstep.endpoint, tmp_path)
+    assert p.returncode == 1 and "tracking error of 'left'" in p.stderr, p.stderr
+    assert m["ticks"] < 250 and m["max_track_err_rad"]["left"] > 0.05
+
+
+def test_frozen_twin_is_stale_state(cup_plan_path, tmp_path):
+    import signal
+
+    twin = TwinProcess(lockstep=False)
+    summ = tmp_path / "summary.json"
+    cmd = EXEC + ["run", str(cup_plan_path), "--connect", twin.endpoint, "--no-rrd"]
+    ex = subprocess.Popen(
+        cmd + ["--summary", str(summ)], cwd=REPO, stderr=subprocess.PIPE, text=True
+    )
+    watchdog = threading.Timer(150, ex.kill)
+    watchdog.start()
+    try:
+        for line in ex.stderr:
+            if "%]" in line:
+                t_stop = time.time()
+                twin.proc.send_signal(signal.SIGSTOP)  # alive (TCP open) but silent
+                break
+        err = ex.stderr.read()
+        rc = ex.wait(60)
+    finally:
+        watchdog.cancel()
+        twin.proc.send_signal(signal.SIGCONT)
+        twin.stop()
+    assert rc == 1 and "ms old (limit 50 ms)" in err, err
+    m = json.loads(summ.read_text())
+    print(f"stale-state abort {1000 * (m['abort_wall'] - t_stop):.0f} ms after the twin froze")
