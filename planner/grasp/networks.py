@@ -115,7 +115,8 @@ class NoisePredictor(nn.Module):
 
     def forward(self, x: torch.Tensor, t: torch.Tensor, enc: dict) -> torch.Tensor:
         """x (O, B, D), t (O, B) long -> eps (O, B, D)."""
-        h = self.inp(torch.cat([x, time_embedding(t, self.T)], dim=-1)) + enc["g"][:, None]
+        te = time_embedding(t, self.T).to(x.dtype)
+        h = self.inp(torch.cat([x, te], dim=-1)) + enc["g"][:, None]
         for blk, (k, v) in zip(self.blocks, enc["kv"]):
             h = blk(h, k, v)
         return self.out(h)
@@ -144,6 +145,9 @@ class GraspDiscriminatorNet(nn.Module):
         hi = torch.tensor(self.HI, dtype=Pg.dtype)
         inside = ((Pg >= lo) & (Pg <= hi)).all(-1, keepdim=True)  # (O,B,N,1)
         c = torch.tensor([0.0, 0.0, 0.19], dtype=Pg.dtype)
-        f = self.point((Pg - c) / 0.05) * inside  # (O,B,N,w) >= 0; outside points give 0
+        lin1, relu, lin2, _ = self.point
+        f = lin2(relu(lin1((Pg - c) / 0.05)))  # (O,B,N,w), ReLU applied after pooling
+        f = f.masked_fill(~inside, -1e4)  # outside points never win
+        f = torch.relu(f.max(dim=2).values)  # = max over inside points of ReLU features, or 0
         occ = inside.to(Pg.dtype).mean(2) * 10  # (O,B,1)
-        return self.head(torch.cat([f.max(dim=2).values, occ], dim=-1))[..., 0]
+        return self.head(torch.cat([f, occ], dim=-1))[..., 0]

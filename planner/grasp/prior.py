@@ -76,8 +76,9 @@ class GraspPrior:
         P = check_cloud(P)
         c = P.mean(0)
         Ps = subsample(P - c, self.net.cfg.n_points, seed) / POINT_SCALE
-        enc = self.net.encode(torch.from_numpy(Ps)[None])
-        return CloudFeatures(torch.from_numpy(c), enc)
+        dtype = next(self.net.parameters()).dtype
+        enc = self.net.encode(torch.from_numpy(Ps).to(dtype)[None])
+        return CloudFeatures(torch.from_numpy(c).to(dtype), enc)
 
     def eps(self, x_t: torch.Tensor, t, feats: CloudFeatures) -> torch.Tensor:
         """Noise prediction (B, 9) for noisy grasp vectors x_t (B, 9) at step t (int or (B,)).
@@ -141,7 +142,8 @@ class Discriminator:
 
     def logits(self, P: torch.Tensor, T: torch.Tensor) -> torch.Tensor:
         """P (N, 3), T (B, 4, 4) torch, object frame -> logits (B,), differentiable in T."""
-        Pg = torch.einsum("bji,bnj->bni", T[:, :3, :3], P[None] - T[:, None, :3, 3])
+        R, t = T[:, :3, :3], T[:, :3, 3]
+        Pg = torch.matmul(P[None], R) - (t[:, None] @ R)  # (B, N, 3): R^T (p - t)
         return self.net(Pg[None])[0]
 
     @torch.no_grad()

@@ -194,6 +194,7 @@ def parse(argv=None) -> argparse.Namespace:
     ap.add_argument("--workers", type=int, default=2, help="data generation processes")
     ap.add_argument("--log-every", type=int, default=200)
     ap.add_argument("--out", type=Path, default=CHECKPOINTS)
+    ap.add_argument("--prior", type=Path, default=None, help="reuse this generator checkpoint")
     return ap.parse_args(argv)
 
 
@@ -211,14 +212,19 @@ def main(argv=None) -> None:
     log(f"label precision vs physics: {prec}")
     t_data = time.time() - t0
     cfg = NetConfig()
-    net, t_scale, gl = train_generator(data, cfg, args, log)
-    prior = GraspPrior(net, t_scale)
+    args.out.mkdir(parents=True, exist_ok=True)
+    if args.prior is not None:
+        prior, gl = GraspPrior.load(args.prior), [float("nan")] * 200
+        log(f"generator: loaded {args.prior}")
+    else:
+        net, t_scale, gl = train_generator(data, cfg, args, log)
+        prior = GraspPrior(net, t_scale)
+        prior.save(args.out / "grasp_prior.pt", stage="generator only")
     t_gen = time.time() - t0 - t_data
     train_objs = objects(dcfg)[0]
     on_generator_samples(prior, data, train_objs, args.gen_samples, log)
     dnet, dl = train_discriminator(data, cfg, args, log)
     wall = time.time() - t0
-    args.out.mkdir(parents=True, exist_ok=True)
     meta = {
         "command": "python -m planner.grasp.train "
         + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if k != "out"),
@@ -235,7 +241,7 @@ def main(argv=None) -> None:
         "wall_s": round(wall, 1),
         "gen_loss_first_last": [float(np.mean(gl[:100])), float(np.mean(gl[-200:]))],
         "disc_bce_first_last": [float(np.mean(dl[:100])), float(np.mean(dl[-200:]))],
-        "t_scale_m": t_scale,
+        "t_scale_m": prior.t_scale,
     }
     prior.save(args.out / "grasp_prior.pt", **meta)
     Discriminator(dnet, cfg.disc_points).save(cfg, args.out / "grasp_discriminator.pt", **meta)

@@ -70,7 +70,6 @@ def test_eps_is_differentiable_wrt_noisy_grasp(prior):
     net64 = prior.net.double()
     try:
         feats64 = prior.encode(cloud)
-        feats64 = type(feats)(feats64.center.double(), feats64.enc)
 
         def f(x):
             return (prior.eps(x, 4, feats64) ** 2).sum()
