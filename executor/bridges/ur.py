@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import datetime
 import socket
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -225,13 +226,9 @@ class UrDryRun(_Receiving):
         self.qd_echo = np.zeros(6)
 
     def init_period(self):
-        import time
-
         return datetime.timedelta(seconds=time.monotonic())
 
     def wait_period(self, t_cycle_start) -> None:
-        import time
-
         left = t_cycle_start.total_seconds() + self.period - time.monotonic()
         if left > 0:
             time.sleep(left)
