@@ -1,0 +1,213 @@
+"""Bridge command line (docs/bridge.md).
+
+python -m executor.bridge ur --arm left --robot-ip IP [--listen ENDPOINT]
+    [--gripper robotiq|none] [--dry-run] [--lookahead 0.1] [--gain 300]
+
+Exit codes: 0 stopped (Ctrl-C / SIGTERM), 2 bad arguments, 3 cannot connect (robot, RTDE,
+remote control, gripper, Zenoh endpoint).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import signal
+import sys
+import threading
+import time
+
+EXIT_OK, EXIT_USAGE, EXIT_CONNECT = 0, 2, 3
+
+
+def _parser() -> argparse.ArgumentParser:
+    from twin.zenoh_cfg import DEFAULT_ENDPOINT, DEFAULT_LEASE_MS
+
+    p = argparse.ArgumentParser(
+        prog="python -m executor.bridge", description=__doc__.split("\n")[0]
+    )
+    sub = p.add_subparsers(dest="robot", required=True)
+    u = sub.add_parser("ur", help="a UR12e through ur_rtde (RTDE 500 Hz, servoJ)")
+    u.add_argument("--arm", required=True, choices=("left", "right"), help="which arm this is")
+    u.add_argument("--robot-ip", required=True, help="the UR controller's IP address")
+    u.add_argument(
+        "--listen", default=DEFAULT_ENDPOINT, help=f"Zenoh endpoint (default {DEFAULT_ENDPOINT})"
+    )
+    u.add_argument("--prefix", default="bicell", help="Zenoh key prefix (default bicell)")
+    u.add_argument("--gripper", default="robotiq", choices=("robotiq", "none"))
+    u.add_argument(
+        "--gripper-port", type=int, default=None, help="Robotiq URCap socket (default 63352)"
+    )
+    u.add_argument("--gripper-stroke", type=float, default=0.14, help="[m] 2F-140: 0.14")
+    u.add_argument("--dry-run", action="store_true", help="never move: state echoes setpoints")
+    u.add_argument("--lookahead", type=float, default=0.1, help="[s] servoJ, 0.03-0.2")
+    u.add_argument("--gain", type=float, default=300.0, help="servoJ gain, 100-2000")
+    u.add_argument(
+        "--setpoint-timeout",
+        type=float,
+        default=0.02,
+        help="[s] hold when setpoints stop this long (default 0.02)",
+    )
+    u.add_argument("--lease-ms", type=int, default=DEFAULT_LEASE_MS, help="Zenoh lease [ms]")
+    u.add_argument("--zenoh-config", default=None, help="Zenoh JSON5 file (auth, ACL)")
+    u.add_argument(
+        "--exit-with-parent", action="store_true", help="stop when the parent process dies"
+    )
+    # test-only: run on tests/mocks/fake_rtde.py instead of ur_rtde (no robot)
+    u.add_argument("--fake-rtde", default=None, help=argparse.SUPPRESS)
+    u.add_argument("--rtde-port", type=int, default=None, help=argparse.SUPPRESS)
+    return p
+
+
+def _err(msg: str) -> None:
+    print(f"error: {msg}", file=sys.stderr, flush=True)
+
+
+def _load_fake(path: str):
+    """TEST ONLY: import the ur_rtde fake from a file path."""
+    spec = importlib.util.spec_from_file_location("fake_rtde", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["fake_rtde"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _make_gripper(args, host: str):
+    from executor.bridges.gripper import EchoGripper, NoGripper
+    from executor.bridges.robotiq import URCAP_PORT, GripperError, RobotiqConfig, RobotiqGripper
+    from executor.bridges.ur import ConnectError
+
+    if args.dry_run:
+        return EchoGripper(stroke=args.gripper_stroke)
+    if args.gripper == "none":
+        return NoGripper()
+    try:
+        cfg = RobotiqConfig(stroke=args.gripper_stroke)
+        return RobotiqGripper(host, args.gripper_port or URCAP_PORT, cfg)
+    except GripperError as e:
+        raise ConnectError(str(e)) from None
+
+
+def _connect(args):
+    """(backend, gripper) or raises ConnectError."""
+    from executor.bridges.ur import RTDE_PORT, ServoParams, UrArm, UrDryRun, precheck
+
+    fake = _load_fake(args.fake_rtde) if args.fake_rtde else None
+    if fake is None or args.rtde_port is not None:
+        precheck(args.robot_ip, args.rtde_port or RTDE_PORT)
+    params = ServoParams(lookahead=args.lookahead, gain=args.gain)
+    gripper = _make_gripper(args, args.robot_ip)
+    try:
+        if args.dry_run:
+            return UrDryRun(args.robot_ip, gripper, rtde=fake), gripper
+        return UrArm(args.robot_ip, params, gripper, rtde=fake), gripper
+    except Exception:
+        gripper.close()
+        raise
+
+
+def _watch_parent(stop: threading.Event, ppid: int) -> None:
+    while not stop.wait(0.25):
+        if os.getppid() != ppid:
+            print("bridge: parent process gone, stopping", file=sys.stderr, flush=True)
+            stop.set()
+
+
+def run_ur(args) -> int:
+    from executor.bridges.server import BridgeArmServer, serve
+    from executor.bridges.ur import ConnectError, ServoParams
+    from twin import protocol as P
+    from twin.cell import JOINT_NAMES
+    from twin.zenoh_cfg import open_session
+
+    try:
+        ServoParams(lookahead=args.lookahead, gain=args.gain).check()
+    except ValueError as e:
+        _err(str(e))
+        return EXIT_USAGE
+    t0 = time.monotonic()
+    try:
+        backend, gripper = _connect(args)
+    except ConnectError as e:
+        _err(str(e))
+        return EXIT_CONNECT
+    import zenoh
+
+    try:
+        session = open_session(
+            listen=[args.listen], lease_ms=args.lease_ms, config_file=args.zenoh_config
+        )
+    except zenoh.ZError as e:
+        backend.close()
+        gripper.close()
+        _err(f"cannot listen on {args.listen}: {str(e).splitlines()[0]}")
+        return EXIT_CONNECT
+    lim = P.ur12e_limits()
+    mode = "dry run" if args.dry_run else "servoJ"
+    info = P.Info(
+        arm=args.arm,
+        model=f"UR12e (ur_rtde bridge, {mode})",
+        joint_names=list(JOINT_NAMES),
+        limits=lim,
+        clock="realtime",
+        gripper={"model": gripper.model, "stroke": gripper.stroke, "max_force": gripper.max_force},
+        extra={
+            "bridge": "ur",
+            "robot_ip": args.robot_ip,
+            "dry_run": args.dry_run,
+            "lookahead_s": args.lookahead,
+            "gain": args.gain,
+            "setpoint_timeout_s": args.setpoint_timeout,
+        },
+    )
+    server = BridgeArmServer(
+        session,
+        args.arm,
+        backend,
+        lim,
+        info,
+        prefix=args.prefix,
+        setpoint_timeout=args.setpoint_timeout,
+        gripper_stroke=gripper.stroke,
+        gripper_max_force=gripper.max_force,
+        max_backlog=10,
+    )
+    diag = session.declare_publisher(P.key(args.prefix, args.arm, "ur"))
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    if args.exit_with_parent:
+        threading.Thread(target=_watch_parent, args=(stop, os.getppid()), daemon=True).start()
+    print(
+        f"bridge ur {args.arm} ({mode}) robot {args.robot_ip} on {args.listen} "
+        f"prefix {args.prefix} (connected in {time.monotonic() - t0:.2f} s)",
+        flush=True,
+    )
+    clock = None
+    try:
+        clock = serve(server, diag, stop)
+    finally:
+        server.close()
+        diag.undeclare()
+        backend.close()
+        gripper.close()
+        session.close()
+        c = server.counters
+        holds = "; ".join(why for _, why in server.holds[-5:]) or "none"
+        print(
+            f"bridge {args.arm} stopped: received {c.received}, applied {c.applied}, "
+            f"dropped {c.dropped}, clamped {server.clamped}, "
+            f"overruns {clock.overruns if clock else 0}; holds: {holds}",
+            file=sys.stderr,
+            flush=True,
+        )
+    return EXIT_OK
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    return run_ur(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
