@@ -41,6 +41,16 @@ class AnalyticIKResult(NamedTuple):
     ok: np.ndarray  #: (B, 8) bool: branch j is an exact solution within the joint ranges
 
 
+def _rigid_inv(T: np.ndarray) -> np.ndarray:
+    """Inverse of rigid transforms (..., 4, 4)."""
+    out = np.zeros_like(T)
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    out[..., :3, :3] = Rt
+    out[..., :3, 3] = -(Rt @ T[..., :3, 3:])[..., 0]
+    out[..., 3, 3] = 1.0
+    return out
+
+
 def _acos_clamped(x):
     return np.arccos(np.clip(x, -1.0, 1.0))
 
@@ -79,10 +89,11 @@ def ik_dh_principal(T_base_flange: np.ndarray, q6_ref: np.ndarray):
     q6 = np.where(singular, q6_ref[:, None], np.arctan2(-sw * zy, sw * zx))
 
     # planar 3R chain (q2, q3, q4) from T14 = T01^-1 T06 T56^-1 T45^-1
-    T01 = dh_link_np(q1, 0)
-    T45 = dh_link_np(q5, 4)
-    T56 = dh_link_np(q6, 5)
-    T14 = np.linalg.inv(T01) @ T[:, None] @ np.linalg.inv(T45 @ T56)
+    T14 = (
+        _rigid_inv(dh_link_np(q1, 0))
+        @ T[:, None]
+        @ _rigid_inv(dh_link_np(q5, 4) @ dh_link_np(q6, 5))
+    )
     p13 = T14[..., :3, :3] @ np.array([0.0, -d4, 0.0]) + T14[..., :3, 3]
     n13 = np.linalg.norm(p13[..., :2], axis=-1)
     c3 = (n13**2 - a2**2 - a3**2) / (2 * a2 * a3)
@@ -91,7 +102,7 @@ def ik_dh_principal(T_base_flange: np.ndarray, q6_ref: np.ndarray):
     arg2 = np.clip(a3 * np.sin(q3) / np.maximum(n13, 1e-300), -1.0, 1.0)
     q2 = -np.arctan2(p13[..., 1], -p13[..., 0]) + np.arcsin(arg2)
     T13 = dh_link_np(q2, 1) @ dh_link_np(q3, 2)
-    T34 = np.linalg.inv(T13) @ T14
+    T34 = _rigid_inv(T13) @ T14
     q4 = np.arctan2(T34[..., 1, 0], T34[..., 0, 0])
     q = np.stack([q1, q2, q3, q4, q5, q6], axis=-1)
     return wrap_np(q), feas
@@ -130,9 +141,10 @@ def ik_analytic(T_base_flange, q_ref=None) -> AnalyticIKResult:
     q_ref = np.asarray(q_ref, dtype=float)
     theta, feas = ik_dh_principal(T, q_ref[:, 5])
     q = nearest_in_range_np(theta, q_ref[:, None, :])
-    dp, dr = pose_residual_np(fk_dh_np(q), T[:, None])
+    # safety net: an exact solution reproduces the pose entry by entry (rotation and [m])
+    residual = np.abs(fk_dh_np(q)[..., :3, :] - T[:, None, :3, :]).max(axis=(-1, -2))
     in_range = ((q >= Q_MIN) & (q <= Q_MAX)).all(axis=-1)
-    ok = feas & in_range & (dp < RESIDUAL_TOL) & (dr < RESIDUAL_TOL)
+    ok = feas & in_range & (residual < RESIDUAL_TOL)
     return AnalyticIKResult(q=q, ok=ok)
 
 

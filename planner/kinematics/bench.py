@@ -85,27 +85,41 @@ def row(name, subset, returned, q, T, Tfg, t_query):
     }
 
 
-def spearman_rho(ik, Tfg, rng, n_tuples: int, steps: int):
-    """Spearman (and Pearson) of c_smooth through SubnetIK vs analytic IK, 4-pose tuples."""
+def spearman_rho(ik, Tfg, rng, n_tuples: int, steps: int) -> dict:
+    """Spearman rho of c_smooth through SubnetIK vs analytic IK over random 4-pose tuples.
+
+    Analytic: min over its exact branches. SubnetIK: min over hypotheses kept by a filter:
+    `valid` (its validity head, p > 0.5; the primary figure), `all` 8, or `fk_10mm` /
+    `fk_30mm` (FK position error of the hypothesis). A row whose filter keeps nothing keeps all.
+    """
     T = fk_np(data.random_joints(rng, 4 * n_tuples), None, Tfg)
-    q_ref = np.zeros((len(T), 6))
-    an = AnalyticIK(Tfg).solve(T, q_ref)
+    an = AnalyticIK(Tfg).solve(T, np.zeros((len(T), 6)))
     with torch.no_grad():
         res = ik.solve(
             torch.as_tensor(T, dtype=torch.float32), torch.zeros(len(T), 6), refine_steps=steps
         )
     qm = res.q.double()
     dp, _ = pose_errors(fk_torch(qm, None, Tfg), torch.as_tensor(T).unsqueeze(1))
-    keep = dp <= 0.01
-    keep[~keep.any(dim=1)] = True  # no hypothesis passes the FK filter: keep all
     split = lambda x: [x[k::4] for k in range(4)]  # noqa: E731
-    c_an = smooth_cost(*split(torch.as_tensor(an.q)), masks=split(torch.as_tensor(an.ok)))
-    c_ml = smooth_cost(*split(qm), masks=split(keep))
-    c_an, c_ml = c_an.numpy(), c_ml.numpy()
-    return float(spearmanr(c_an, c_ml).statistic), float(pearsonr(c_an, c_ml).statistic)
+    c_an = smooth_cost(*split(torch.as_tensor(an.q)), masks=split(torch.as_tensor(an.ok))).numpy()
+    filters = {
+        "valid": res.valid > 0.5,
+        "all": torch.ones_like(dp, dtype=torch.bool),
+        "fk_10mm": dp <= 0.01,
+        "fk_30mm": dp <= 0.03,
+    }
+    out = {}
+    for name, keep in filters.items():
+        keep = keep.clone()
+        keep[~keep.any(dim=1)] = True
+        c_ml = smooth_cost(*split(qm), masks=split(keep)).numpy()
+        out[name] = float(spearmanr(c_an, c_ml).statistic)
+        if name == "valid":
+            out["pearson_valid"] = float(pearsonr(c_an, c_ml).statistic)
+    return out
 
 
-def md_table(rows, rho, rho_refine, meta) -> str:
+def md_table(rows, rho: dict, rho_refine: dict, meta) -> str:
     lines = [
         "# IK benchmark",
         "",
@@ -129,9 +143,12 @@ def md_table(rows, rho, rho_refine, meta) -> str:
         )
     lines += [
         "",
-        f"Smoothness-cost fidelity (wrapped L1, PK->HO + RG->PL, {meta['n_tuples']} random "
-        f"reachable 4-pose tuples): Spearman rho = **{rho:.4f}** (SubnetIK raw), "
-        f"{rho_refine:.4f} (with FK refine).",
+        f"Smoothness-cost fidelity (wrapped L1, PK->HO + RG->PL, each minimised over the branch "
+        f"pairs; {meta['n_tuples']} random reachable 4-pose tuples), Spearman rho of SubnetIK vs "
+        f"analytic IK: **{rho['valid']:.4f}** with SubnetIK's validity head as the branch filter "
+        f"(primary), {rho['all']:.4f} with all 8 hypotheses, {rho['fk_30mm']:.4f} / "
+        f"{rho['fk_10mm']:.4f} filtering by FK error <= 30 / 10 mm; with FK refine "
+        f"{rho_refine['valid']:.4f} (validity) / {rho_refine['fk_10mm']:.4f} (FK 10 mm).",
         "",
     ]
     return "\n".join(lines)
@@ -177,13 +194,11 @@ def main(argv=None) -> int:
             rows.append(row(name, subset, np.ones(n, bool), q.double().numpy(), T, Tfg, t / n))
         for r in rows[-3:]:
             print(f"[ik-bench] {r}")
-    rho, pearson = spearman_rho(ik, Tfg, rng, args.tuples, 0)
-    rho_r, _ = spearman_rho(
-        ik, Tfg, np.random.default_rng(args.seed), args.tuples, args.refine_steps
+    rho = spearman_rho(ik, Tfg, np.random.default_rng(args.seed + 1), args.tuples, 0)
+    rho_r = spearman_rho(
+        ik, Tfg, np.random.default_rng(args.seed + 1), args.tuples, args.refine_steps
     )
-    print(
-        f"[ik-bench] smooth-cost Spearman rho {rho:.4f} (Pearson {pearson:.4f}), refine {rho_r:.4f}"
-    )
+    print(f"[ik-bench] smooth-cost Spearman rho {rho} | with refine {rho_r}")
 
     meta = {
         "command": "make ik-bench"
@@ -200,8 +215,8 @@ def main(argv=None) -> int:
     out = {
         **{k: meta[k] for k in ("command", "date", "machine")},
         "rows": rows,
-        "smooth_spearman": rho,
-        "smooth_pearson": pearson,
+        "smooth_spearman": rho["valid"],
+        "smooth_spearman_filters": rho,
         "smooth_spearman_refine": rho_r,
         "threads": args.threads,
         "seed": args.seed,

@@ -102,13 +102,13 @@ def beyond_reach_poses(rng: np.random.Generator, n: int) -> np.ndarray:
     """
     out = []
     while sum(len(o) for o in out) < n:
-        m = 2 * n
+        m = n + n // 2
         T = reachable_poses(rng, m)
         shoulder = np.array([0.0, 0.0, DH_D[0]])
         u = T[:, :3, 3] - shoulder
         u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-9)
         lo, hi = np.zeros(m), np.full(m, 2.0)
-        for _ in range(20):
+        for _ in range(16):  # boundary to 2 m / 2^16 = 0.03 mm
             mid = (lo + hi) / 2
             Tm = T.copy()
             Tm[:, :3, 3] += mid[:, None] * u

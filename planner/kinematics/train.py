@@ -65,8 +65,9 @@ def save(net: SubnetMLP, path: Path, meta: dict) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--minutes", type=float, default=27.0, help="wall budget incl. data [min]")
     ap.add_argument(
-        "--minutes", type=float, default=27.0, help="wall budget incl. data generation [min]"
+        "--steps", type=int, default=0, help="train exactly this many steps (0: budget)"
     )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--batch", type=int, default=1024)
@@ -76,6 +77,7 @@ def main(argv=None) -> int:
     ap.add_argument("--refresh", type=int, default=256, help="reachable samples renewed per step")
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--width", type=int, default=512)
+    ap.add_argument("--depth", type=int, default=3, help="backbone hidden layers")
     ap.add_argument("--sub-width", type=int, default=256)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", type=Path, default=DEFAULT_CHECKPOINT)
@@ -95,7 +97,7 @@ def main(argv=None) -> int:
     reach = Pool(fresh_reachable(rng, args.reach_pool))
     print(f"[train-ik] pools ready in {time.time() - t0:.0f} s", flush=True)
 
-    net = SubnetMLP(SubnetConfig(width=args.width, sub_width=args.sub_width))
+    net = SubnetMLP(SubnetConfig(width=args.width, depth=args.depth, sub_width=args.sub_width))
     n_params = sum(p.numel() for p in net.parameters())
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-6)
     n_u = int(round(args.batch * args.unreach_frac))
@@ -107,7 +109,7 @@ def main(argv=None) -> int:
     q_eval = data.random_joints(eval_rng, 1000)
     meta = {}
     while True:
-        frac = (time.time() - t0) / budget
+        frac = step / args.steps if args.steps else (time.time() - t0) / budget
         if frac >= 1.0:
             break
         lr = args.lr * (0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * min(frac, 1.0))))
@@ -154,6 +156,8 @@ def main(argv=None) -> int:
         "n_params": n_params,
         "wall_s": wall,
         "threads": args.threads,
+        "lr": args.lr,
+        "config": net.cfg.to_dict(),
         "command": " ".join(["python -m planner.kinematics.train"] + sys.argv[1:]),
         "machine": f"{platform.machine()} {platform.processor() or platform.platform()}",
         "eval_1000_reachable": m,
