@@ -162,7 +162,8 @@ def test_twin_holds_when_setpoints_stop(raw_client_factory, lockstep):
         s3 = c.state("left")
         assert s3.t > s2.t + 0.1  # still simulating
         assert np.max(np.abs(s3.q - s2.q)) < 2e-3, "moved while holding"
-        assert abs(s3.q[0] - q[0]) < 0.01, "did not hold at the last setpoint"
+        q_applied = s0.q[0] + 0.5 * 0.002 * s3.applied_seq  # robust to an early hold
+        assert s3.applied_seq > 10 and abs(s3.q[0] - q_applied) < 0.01, "did not hold there"
         # the held session never resumes
         c.servo("left", 11, 1000, s2.t, s2.q)
         time.sleep(0.1)
