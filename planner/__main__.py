@@ -27,7 +27,9 @@ def _add_selection_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mcmc", type=int, default=5, help="MCMC refinements per guided step")
     p.add_argument("--pairs", type=int, default=200, help="tuples optimised together (N)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=None, help="torch threads (default: all)")
+    p.add_argument(
+        "--threads", type=int, default=1, help="torch threads (1: fastest on 2 shared cores)"
+    )
     p.add_argument("--rrd", default=None, help="write a Rerun recording of the selection")
 
 

@@ -29,7 +29,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default="results/motion_bench")
     args = ap.parse_args(argv)
-    torch.set_num_threads(2)
+    torch.set_num_threads(1)
     rows = []
     for task in args.tasks:
         sel_ = Selector(task)

@@ -36,7 +36,7 @@ def main(argv=None) -> int:
     ap.add_argument("--tasks", nargs="+", default=list(BUILTIN_TASKS))
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--pairs", type=int, default=200)
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--no-baseline", action="store_true")
     ap.add_argument("--out", default="results/select_bench")
     args = ap.parse_args(argv)
