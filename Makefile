@@ -37,9 +37,7 @@ test: lint ## lint + the whole test suite (what CI runs)
 	$(PY) -m pytest -q
 
 sim: $(STAMP) ## plan and execute TASK (cup, t_brick, bridge_brick or a path); FAST=1 for lockstep
-	@name=$$(basename $(TASK) .xml); out=runs/$$name-$$(date +%Y%m%d-%H%M%S); mkdir -p $$out && \
-	$(PY) -m planner plan $(TASK) -o $$out/plan.json $(PLAN_ARGS) && \
-	$(PY) -m executor sim $(TASK) --plan $$out/plan.json --out $$out $(if $(filter 1,$(FAST)),--lockstep,)
+	$(PY) -m executor sim $(TASK) $(if $(filter 1,$(FAST)),--lockstep,) $(SIM_ARGS)
 
 review: $(STAMP) ## open the latest run's recording in the Rerun viewer
 	@run=$$(ls -1dt runs/*/ 2>/dev/null | head -1); test -n "$$run" || { echo "no runs/ yet: make sim first"; exit 2; }; \

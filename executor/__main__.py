@@ -1,7 +1,8 @@
 """Executor command line.
 
 python -m executor run plan.json [--connect ENDPOINT] [--prefix bicell] [--rrd out.rrd | --no-rrd]
-python -m executor sim TASK --plan plan.json [--lockstep] [--out runs/<task>-<stamp>]
+python -m executor sim TASK [--plan plan.json] [--lockstep] [--out runs/<task>-<stamp>]
+    (without --plan it runs the planner first: python -m planner plan TASK ...)
 
 Exit codes: 0 completed, 1 aborted during execution, 2 bad input (plan, task),
 3 refused to start (no robot, wrong start configuration), 130 interrupted (Ctrl-C).
@@ -51,13 +52,37 @@ def _run(args) -> int:
 def _sim(args) -> int:
     from executor.sim import run_sim
 
-    if args.plan is None:
-        print(
-            f"error: no plan for '{args.task}': pass --plan plan.json "
-            "(written by the planner: python -m planner plan ...)",
-            file=sys.stderr,
+    if args.plan is None:  # plan first, into the run folder
+        from pathlib import Path
+
+        from executor.sim import REPO, stamp
+
+        name = Path(args.task).stem
+        args.out = args.out or str(REPO / "runs" / f"{name}-{stamp()}")
+        plan_path = Path(args.out) / "plan.json"
+        from planner.__main__ import main as planner_main
+
+        rc = planner_main(
+            [
+                "plan",
+                args.task,
+                "-o",
+                str(plan_path),
+                "--mode",
+                args.mode,
+                "--seed",
+                str(args.seed),
+                "--pairs",
+                str(args.pairs),
+                "--k",
+                str(args.k),
+                "--mcmc",
+                str(args.mcmc),
+            ]
         )
-        return 2
+        if rc != 0:
+            return rc
+        args.plan = str(plan_path)
 
     return run_sim(
         args.task,
@@ -92,6 +117,12 @@ def main(argv=None) -> int:
     s.add_argument("--plan", default=None, help="plan.json to execute (from the planner)")
     s.add_argument("--lockstep", action="store_true", help="lockstep twin (faster than real time)")
     s.add_argument("--out", default=None, help="run folder (default runs/<task>-<stamp>)")
+    g = s.add_argument_group("planning (when no --plan is given)")
+    g.add_argument("--mode", default="full", help="selection mode: full, ho, noebm, nomcmc")
+    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--pairs", type=int, default=200)
+    g.add_argument("--k", type=int, default=3)
+    g.add_argument("--mcmc", type=int, default=5)
     _add_exec_args(s)
     s.set_defaults(fn=_sim)
     args = p.parse_args(argv)

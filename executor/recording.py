@@ -17,6 +17,8 @@ finalises the file, and must run on every exit path (the executor calls it in `f
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import rerun as rr
@@ -160,6 +162,19 @@ class Recorder:
         self._log_plan()
         for c in (plan.scores or {}).get("candidates", []) if isinstance(plan.scores, dict) else []:
             log_candidates(self.rec, c.get("step", 0), c["T_world_grasp"], c.get("energies"))
+        self._log_selection_trace()
+
+    def _log_selection_trace(self) -> None:
+        """The planner's candidates per diffusion step (plan.trace.npz beside the plan)."""
+        src = getattr(self.plan, "source", None)
+        if src is None:
+            return
+        trace = Path(src).with_suffix(".trace.npz")
+        if trace.exists():
+            from planner.recording import log_chosen, log_trace
+
+            log_trace(self.rec, dict(np.load(trace)))
+            log_chosen(self.rec, {k: np.asarray(v) for k, v in self.plan.key_poses.items()})
 
     # --- static plan content ----------------------------------------------------------------
     def _log_plan(self) -> None:

@@ -108,9 +108,14 @@ def render_snapshots(task: str, snapshots, out_dir: Path) -> list[Path]:
 
 def _copy_plan(plan_path: Path, out: Path) -> None:
     """plan.json + plan.npz in the run folder (arrays_file pointing at the copy)."""
+    if plan_path.resolve() == (out / "plan.json").resolve():
+        return  # planned straight into the run folder
     doc = json.loads(plan_path.read_text())
     npz = plan_path.with_name(doc.get("arrays_file", plan_path.with_suffix(".npz").name))
     shutil.copy2(npz, out / "plan.npz")
+    trace = plan_path.with_suffix(".trace.npz")
+    if trace.exists():
+        shutil.copy2(trace, out / "plan.trace.npz")
     doc["arrays_file"] = "plan.npz"
     (out / "plan.json").write_text(json.dumps(doc, indent=1) + "\n")
 

@@ -70,6 +70,7 @@ class Plan:
     metrics: dict = field(default_factory=dict)  #: DESIGN 9 metrics of this plan
     roles: dict = field(default_factory=lambda: {"holding": "left", "receiving": "right"})
     version: int = PLAN_VERSION
+    source: Path | None = field(default=None, compare=False)  #: file it was read from
 
     def finalize(self) -> Plan:
         """Set each phase's start time from the durations before it."""
@@ -209,4 +210,5 @@ def read_plan(path: str | Path) -> Plan:
         metrics=doc.get("metrics", {}),
         roles=doc.get("roles", {"holding": "left", "receiving": "right"}),
         version=doc["version"],
+        source=path,
     )

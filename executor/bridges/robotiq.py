@@ -161,10 +161,10 @@ class RobotiqGripper:
             c, obj = self._active, self._obj
             if self.error or self._flt:
                 return width, int(P.GripperFlag.FAULT)
+            if self._pending is not None or (c is not None and (not self._taken or obj == 0)):
+                return width, int(P.GripperFlag.MOVING)
             if c is None:
                 return width, int(P.GripperFlag.DONE)
-            if self._pending is not None or not self._taken or obj == 0:
-                return width, int(P.GripperFlag.MOVING)
             f = P.GripperFlag.DONE
             if c.close and obj == 2:
                 f |= P.GripperFlag.HELD
@@ -177,12 +177,12 @@ class RobotiqGripper:
             try:
                 with self._lock:
                     cmd, self._pending = self._pending, None
+                    if cmd is not None:  # MOVING until PRE echoes it and OBJ leaves 0
+                        pos = 255 if cmd.close else self.width_to_pos(cmd.width)
+                        self._active, self._want_pos, self._taken = cmd, pos, False
                 if cmd is not None:
-                    pos = 255 if cmd.close else self.width_to_pos(cmd.width)
                     force = self.force_to_for(cmd.force if cmd.close else None)
                     s.set(POS=pos, SPE=self.cfg.speed, FOR=force, GTO=1)
-                    with self._lock:
-                        self._active, self._want_pos, self._taken = cmd, pos, False
                 pos, obj, flt = s.get("POS"), s.get("OBJ"), s.get("FLT")
                 taken = self._taken or s.get("PRE") == self._want_pos
                 with self._lock:

@@ -16,6 +16,7 @@ line that says what to check.
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import socket
 import time
@@ -118,7 +119,7 @@ class _Receiving:
     """RTDE receive state shared by the real and the dry-run backend."""
 
     def __init__(self, host: str, rcv_cls, gripper):
-        self.host, self.gripper = host, gripper
+        self.host, self.grip_dev = host, gripper
         try:
             self.rcv = rcv_cls(host)
         except RuntimeError as e:
@@ -137,8 +138,13 @@ class _Receiving:
             self.stop_reason = STOPPED_SAFETY_MODES.get(self.safety_mode, "emergency stop")
         return t, q, qd, stopped
 
+    def with_gripper(self, r: Reading) -> Reading:
+        """r with the gripper status of now (after this period's gripper command)."""
+        width, flags = self.grip_dev.status()
+        return dataclasses.replace(r, gripper_width=width, gripper_flags=flags)
+
     def gripper_cmd(self, cmd) -> None:
-        self.gripper.command(cmd)
+        self.grip_dev.command(cmd)
 
     def _disconnect_rcv(self) -> None:
         try:
@@ -176,7 +182,7 @@ class UrArm(_Receiving):
         t, q, qd, stopped = self._read_robot()
         if self.robot_mode != ROBOT_MODE_RUNNING and not stopped:
             stopped, self.stop_reason = True, f"robot mode {self.robot_mode} (not running)"
-        width, flags = self.gripper.status()
+        width, flags = self.grip_dev.status()
         return Reading(t, q, qd, width, flags, robot_stop=stopped)
 
     def servo(self, q: np.ndarray, qd: np.ndarray) -> None:
@@ -235,7 +241,7 @@ class UrDryRun(_Receiving):
 
     def read(self) -> Reading:
         t, _, _, stopped = self._read_robot()
-        width, flags = self.gripper.status()
+        width, flags = self.grip_dev.status()
         return Reading(t, self.q_echo.copy(), self.qd_echo.copy(), width, flags, stopped)
 
     def servo(self, q: np.ndarray, qd: np.ndarray) -> None:

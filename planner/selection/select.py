@@ -113,8 +113,10 @@ class Selector:
             mean_terms={k: float(v.mean()) for k, v in terms.items()}
             | {"conf": float(conf.mean())},
         )
-        if fr.cf > 0:
-            idx = np.flatnonzero(fr.feasible)
+        confident = (conf_pk >= cfg.min_confidence) & (conf_pl >= cfg.min_confidence)
+        sel.lost["low_confidence"] = int((fr.feasible & ~confident).sum())
+        if (fr.feasible & confident).any():
+            idx = np.flatnonzero(fr.feasible & confident)
             planning = terms["smooth"][idx] + terms["regrasp"][idx]
             c = (conf_pk[idx] + conf_pl[idx]) / 2
             comp = W_CONF * _norm(c) + W_PLAN * (1 - _norm(planning))
@@ -132,10 +134,12 @@ class Selector:
             sel.energies = {k: float(v[best]) for k, v in terms.items()}
             sel.composite = float(comp.max())
         else:
-            worst = max(STAGES, key=lambda s: fr.lost[s])
+            sel.feasible = False
+            stages = (*STAGES, "low_confidence")
+            worst = max(stages, key=lambda s: sel.lost[s])
             sel.reason = (
                 f"no feasible tuple among {N}: lost per filter "
-                + ", ".join(f"{s} {fr.lost[s]}" for s in STAGES if fr.lost[s])
+                + ", ".join(f"{s} {sel.lost[s]}" for s in stages if sel.lost[s])
                 + f" (most at {worst})"
             )
         t3 = time.perf_counter()
