@@ -1,0 +1,192 @@
+"""Test helpers for the UR bridge: bridge subprocesses on the ur_rtde fake, a raw client.
+
+Everything on loopback with fresh ports; Zenoh peer mode with scouting off (twin.zenoh_cfg).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+from fake_rtde import CallLog, env_for
+
+MOCKS = Path(__file__).resolve().parent
+REPO = MOCKS.parent.parent
+FAKE_RTDE = MOCKS / "fake_rtde.py"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class BridgeProcess:
+    """`python -m executor.bridge ur` on the fake (test-only `--fake-rtde`)."""
+
+    def __init__(self, arm: str, log_dir: Path, fake: dict | None = None, extra=(), fake_rtde=True):
+        self.arm = arm
+        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        self.log_path = Path(log_dir) / f"rtde-{arm}-{time.monotonic_ns()}.jsonl"
+        cmd = [sys.executable, "-m", "executor.bridge", "ur", "--arm", arm]
+        cmd += ["--robot-ip", "127.0.0.1", "--listen", self.endpoint, "--exit-with-parent"]
+        if fake_rtde:
+            cmd += ["--fake-rtde", str(FAKE_RTDE)]
+        cmd += list(extra)
+        env = env_for(self.log_path, **(fake or {}))
+        env["PYTHONUNBUFFERED"] = "1"
+        self.proc = subprocess.Popen(
+            cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        self.first_line = self._first_line(30.0)
+
+    def _first_line(self, timeout: float) -> str:
+        out = []
+        t = threading.Thread(target=lambda: out.append(self.proc.stdout.readline()), daemon=True)
+        t.start()
+        t.join(timeout)
+        line = out[0] if out else ""
+        if "bridge ur" not in line:
+            err = self.stop()
+            raise RuntimeError(f"bridge {self.arm} did not start: {line!r} {err}")
+        return line
+
+    def stop(self) -> str:
+        """SIGTERM, wait; returns stderr."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(15)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        self.stderr = self.proc.stderr.read() if self.proc.stderr else ""
+        return self.stderr
+
+    def call_log(self) -> CallLog:
+        self.stop()
+        return CallLog.load(self.log_path)
+
+
+class RawClient:
+    """A bare executor stand-in: hand-made setpoints, latest states, its liveliness token."""
+
+    def __init__(self, endpoints, prefix: str = "bicell"):
+        from twin import protocol as P
+        from twin.zenoh_cfg import open_session
+
+        self.P, self.prefix = P, prefix
+        self.session = open_session(connect=list(endpoints), connect_timeout_ms=10000)
+        self.states: dict = {}
+        self.cv = threading.Condition()
+        self.subs = [
+            self.session.declare_subscriber(
+                P.key(prefix, a, "state"), lambda s, a=a: self._on_state(a, s)
+            )
+            for a in ("left", "right")
+        ]
+        self.token = None
+
+    def _on_state(self, arm, sample):
+        s = self.P.decode_state(sample.payload.to_bytes())
+        with self.cv:
+            self.states[arm] = s
+            self.cv.notify_all()
+
+    def wait(self, pred, timeout: float = 10.0) -> bool:
+        deadline = time.monotonic() + timeout
+        with self.cv:
+            while not pred():
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self.cv.wait(min(left, 0.01))
+        return True
+
+    def state(self, arm: str = "left"):
+        assert self.wait(lambda: arm in self.states), f"no state from {arm}"
+        with self.cv:
+            return self.states[arm]
+
+    def declare_executor(self) -> None:
+        self.token = self.session.liveliness().declare_token(self.P.executor_alive_key(self.prefix))
+
+    def undeclare_executor(self) -> float:
+        t = time.monotonic()
+        self.token.undeclare()
+        self.token = None
+        return t
+
+    def put_servo(self, arm: str, buf: bytes) -> float:
+        t = time.monotonic()
+        self.session.put(self.P.key(self.prefix, arm, "servo"), buf)
+        return t
+
+    def servo(self, arm, session, seq, t, q, qd=None) -> float:
+        qd = np.zeros(6) if qd is None else np.asarray(qd, float)
+        sp = self.P.Servo(session, seq, t, np.asarray(q, float), qd)
+        return self.put_servo(arm, self.P.encode_servo(sp))
+
+    def close(self) -> None:
+        for h in (self.token, *self.subs):
+            if h is not None:
+                h.undeclare()
+        self.session.close()
+
+
+def stream(client: RawClient, arm, session, q0, t0, n, dq=None, seq0=1, period=0.002):
+    """n setpoints on a drift-free 2 ms schedule from q0 moving dq per step; returns
+    (last q, last seq, monotonic time of the last send)."""
+    q = np.asarray(q0, float).copy()
+    dq = np.zeros(6) if dq is None else np.asarray(dq, float)
+    start = time.monotonic()
+    t_send = start
+    for i in range(n):
+        seq = seq0 + i
+        q = q + dq
+        t_send = client.servo(arm, session, seq, t0 + seq * period, q, dq / period)
+        delay = start + (i + 1) * period - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+    return q, seq0 + n - 1, t_send
+
+
+def expected_commands(plan, arm: str) -> np.ndarray:
+    """The distinct q the executor commands an arm, in order: the start, then every motion
+    sample after each phase's first (the executor's holds repeat the last one)."""
+    out = [np.asarray(plan.q_start[arm], float)]
+    for ph in plan.phases:
+        if ph.is_motion and arm in ph.arms:
+            out.extend(np.asarray(ph.q[arm][1:], float))
+    return np.array(out)
+
+
+def match_plan(servo_q: np.ndarray, expected: np.ndarray, tol: float = 1e-9, max_skip=25):
+    """Walk servoJ targets through the expected commands in order. Returns (matched index
+    per call, number of expected samples never sent to servoJ); raises AssertionError on
+    a target that is not a plan sample within tol (in order, at most max_skip ahead)."""
+    j, idx, skipped = 0, [], 0
+    for i, q in enumerate(servo_q):
+        for k in range(j, min(j + max_skip + 1, len(expected))):
+            if np.max(np.abs(q - expected[k])) <= tol:
+                skipped += max(0, k - j - 1)
+                j = k
+                break
+        else:
+            d = np.max(np.abs(expected[j] - q))
+            raise AssertionError(f"servoJ #{i}: q not a plan sample near #{j} (off {d:.3g} rad)")
+        idx.append(j)
+    return np.array(idx), skipped
+
+
+def kill_tree(procs) -> None:
+    for p in procs:
+        if p.proc.poll() is None:
+            os.kill(p.proc.pid, signal.SIGKILL)
