@@ -90,11 +90,19 @@ def _make_gripper(args, host: str):
 
 def _connect(args):
     """(backend, gripper) or raises ConnectError."""
-    from executor.bridges.ur import RTDE_PORT, ServoParams, UrArm, UrDryRun, precheck
+    from executor.bridges.ur import (
+        RTDE_PORT,
+        ServoParams,
+        UrArm,
+        UrDryRun,
+        load_rtde,
+        precheck,
+    )
 
     fake = _load_fake(args.fake_rtde) if args.fake_rtde else None
     if fake is None or args.rtde_port is not None:
         precheck(args.robot_ip, args.rtde_port or RTDE_PORT)
+    load_rtde(fake)  # ur_rtde missing: say so before touching the gripper
     params = ServoParams(lookahead=args.lookahead, gain=args.gain)
     gripper = _make_gripper(args, args.robot_ip)
     try:

@@ -161,7 +161,7 @@ def serve(server: BridgeArmServer, diag_pub, stop: threading.Event) -> PeriodClo
         r = b.read()
         server.observe(r)
         server.tick()
-        server.publish(b.with_gripper(r))  # a command started this period shows MOVING
+        server.publish(b.refresh(r))  # the gripper (and a dry run's echo) after this period
         n += 1
         if diag_pub is not None and n % DIAG_EVERY == 0:
             diag_pub.put(server.diagnostics())

@@ -138,8 +138,9 @@ class _Receiving:
             self.stop_reason = STOPPED_SAFETY_MODES.get(self.safety_mode, "emergency stop")
         return t, q, qd, stopped
 
-    def with_gripper(self, r: Reading) -> Reading:
-        """r with the gripper status of now (after this period's gripper command)."""
+    def refresh(self, r: Reading) -> Reading:
+        """r after this period's commands: the gripper status of now (a command started this
+        period shows MOVING, never the previous one's DONE)."""
         width, flags = self.grip_dev.status()
         return dataclasses.replace(r, gripper_width=width, gripper_flags=flags)
 
@@ -238,6 +239,11 @@ class UrDryRun(_Receiving):
         left = t_cycle_start.total_seconds() + self.period - time.monotonic()
         if left > 0:
             time.sleep(left)
+
+    def refresh(self, r: Reading) -> Reading:
+        """The echo of the setpoint applied this period, and the gripper status of now."""
+        r = super().refresh(r)
+        return dataclasses.replace(r, q=self.q_echo.copy(), qd=self.qd_echo.copy())
 
     def read(self) -> Reading:
         t, _, _, stopped = self._read_robot()
