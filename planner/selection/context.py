@@ -28,7 +28,7 @@ class SelectionContext:
     T_target: torch.Tensor  #: (4, 4) T_world_object at the goal
     T_base_world: dict  #: arm -> (4, 4) inverse of the arm's base pose
     q_home: dict  #: arm -> (6,) tensor
-    spheres: torch.Tensor  #: (K, 4) collision spheres [x, y, z, r] in the grasp frame
+    spheres: torch.Tensor  #: (K, 4) gripper + wrist collision spheres [x, y, z, r], grasp frame
     spheres_coarse: torch.Tensor  #: (Kc, 4) coarser set for gripper-gripper distances
     tcp_z: float  #: [m]
     T_flange_grasp: torch.Tensor  #: (4, 4)
@@ -59,6 +59,13 @@ class SelectionContext:
         return replace(self, **kw)
 
 
+def wrist_spheres(length: float = 0.16, radius: float = 0.065, spacing: float = 0.04) -> np.ndarray:
+    """Spheres (K, 4) along the flange axis behind the gripper (grasp frame, -z): the UR wrist
+    links. The gripper spheres alone let grasps through whose wrist is in the table."""
+    z = -np.arange(0.0, length + 1e-9, spacing)
+    return np.stack([np.zeros_like(z), np.zeros_like(z), z, np.full_like(z, radius)], 1)
+
+
 def build_context(
     task: Scene | str,
     seed: int = 0,
@@ -85,7 +92,9 @@ def build_context(
         T_target=_t(scene.task.T_world_object_target),
         T_base_world={a: _t(np.linalg.inv(cell.T_world_base(a))) for a in (H, R)},
         q_home={a: _t(cell.home(a)) for a in (H, R)},
-        spheres=_t(g.collision_spheres(grip_width, spacing=0.025)),
+        spheres=_t(
+            np.concatenate([g.collision_spheres(grip_width, spacing=0.025), wrist_spheres()])
+        ),
         spheres_coarse=_t(g.collision_spheres(grip_width, spacing=0.045)),
         tcp_z=g.tcp_z,
         T_flange_grasp=_t(cell.T_flange_grasp),
