@@ -155,3 +155,27 @@ def test_period_clock_is_drift_free():
     # an opaque time point falls back to initPeriod per cycle
     clock = PeriodClock(_Backend(opaque=True))
     clock.wait(clock.start())
+
+
+def test_precheck_of_a_host_that_never_answers_times_out_in_about_a_second():
+    """A listener whose accept queue is full drops SYNs: like a robot that is not there."""
+    import socket
+
+    from executor.bridges.ur import ConnectError, precheck
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(0)
+    port = srv.getsockname()[1]
+    fillers = []
+    try:
+        t = time.monotonic()
+        with pytest.raises(ConnectError, match="unreachable: no answer on RTDE port"):
+            for _ in range(8):  # fill the queue; the first connect that blocks times out
+                fillers.append(socket.create_connection(("127.0.0.1", port), timeout=0.5))
+                precheck("127.0.0.1", port, timeout=0.5)
+        assert time.monotonic() - t < 6.0
+    finally:
+        for s in fillers:
+            s.close()
+        srv.close()

@@ -214,6 +214,7 @@ def _bridge_cli(args, env_fake=None, timeout=30):
         (["--rtde-port", "{closed}"], None, 3, "RTDE port {closed} not open (connection refused)"),
         (["--fake-rtde", "{fake}", "--gripper", "none"], {"fail": "remote_off"}, 3, "Remote"),
         (["--fake-rtde", "{fake}", "--gripper", "none"], {"fail": "refused"}, 3, "refused"),
+        (["--fake-rtde", "{fake}", "--gripper", "none"], {"fail": "unreachable"}, 3, "no answer"),
         (
             ["--fake-rtde", "{fake}", "--gripper-port", "{closed}"],
             {},
@@ -222,7 +223,7 @@ def _bridge_cli(args, env_fake=None, timeout=30):
         ),
         (["--lookahead", "0.5"], None, 2, "lookahead 0.5 s outside [0.03, 0.2]"),
     ],
-    ids=["closed-port", "remote-off", "rtde-refused", "no-urcap", "bad-lookahead"],
+    ids=["closed-port", "remote-off", "rtde-refused", "rtde-timeout", "no-urcap", "bad-lookahead"],
 )
 def test_connection_errors_are_one_line_and_fast(args, fake, rc, text):
     from bridge_harness import FAKE_RTDE, free_port
@@ -262,10 +263,16 @@ def test_info_says_bridge_and_dry_run(tmp_path):
         from twin.zenoh_cfg import open_session
 
         s = open_session(connect=[bridge.endpoint], connect_timeout_ms=10000)
+        diag = []
+        sub = s.declare_subscriber("bicell/right/ur", lambda x: diag.append(x.payload.to_bytes()))
         try:
             replies = list(s.get("bicell/right/info", timeout=5.0))
             info = json.loads(replies[0].ok.payload.to_bytes())
+            deadline = time.monotonic() + 5.0
+            while not diag and time.monotonic() < deadline:
+                time.sleep(0.02)
         finally:
+            sub.undeclare()
             s.close()
     finally:
         bridge.stop()
@@ -273,3 +280,5 @@ def test_info_says_bridge_and_dry_run(tmp_path):
     assert info["clock"] == "realtime" and info["arm"] == "right"
     assert info["extra"]["dry_run"] is True and info["extra"]["lookahead_s"] == 0.05
     assert "dry run" in info["model"]
+    d = json.loads(diag[0])  # the 10 Hz diagnostics the state has no room for
+    assert d["dry_run"] is True and len(d["tcp_pose"]) == 6 and d["safety_mode"] == 1
