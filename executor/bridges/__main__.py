@@ -18,6 +18,7 @@ import threading
 import time
 
 EXIT_OK, EXIT_USAGE, EXIT_CONNECT = 0, 2, 3
+BACKLOG = 25  #: setpoints applied in order after a hiccup (50 ms, as the twin), then skipped
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -178,7 +179,7 @@ def run_ur(args) -> int:
         setpoint_timeout=args.setpoint_timeout,
         gripper_stroke=gripper.stroke,
         gripper_max_force=gripper.max_force,
-        max_backlog=10,
+        max_backlog=BACKLOG,
     )
     diag = session.declare_publisher(P.key(args.prefix, args.arm, "ur"))
     stop = threading.Event()

@@ -24,6 +24,7 @@ import threading
 import time
 
 import numpy as np
+import zenoh
 
 from twin import protocol as P
 from twin.robot_side import ArmServer, Reading
@@ -50,6 +51,20 @@ class BridgeArmServer(ArmServer):
         if self.mode == P.Mode.TRACKING:  # a violation ends the session: hold
             self._hold_why = f"violation ({err})"
             self._hold_locked(P.Fault(0))
+
+    def _on_executor(self, sample) -> None:
+        # the executor ends every run with an END setpoint and then drops its token at once:
+        # when that END is already queued, apply it next period (a clean end, no fault)
+        # instead of flagging EXECUTOR_LOST
+        if sample.kind == zenoh.SampleKind.DELETE:
+            with self._lock:
+                ends = [sp for sp in self._pending if sp.flags & P.SERVO_END]
+                if self.mode == P.Mode.TRACKING and ends:
+                    self.executor_alive = False
+                    self._pending.clear()
+                    self._pending.append(ends[-1])
+                    return
+        super()._on_executor(sample)
 
     def _hold_locked(self, fault: P.Fault) -> None:
         why = self._hold_why or (fault.name if fault else "end of session")

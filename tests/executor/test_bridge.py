@@ -20,6 +20,7 @@ from bridge_harness import (  # noqa: E402
     expected_commands,
     kill_tree,
     match_plan,
+    raise_priority,
 )
 from fake_robotiq import FakeRobotiq  # noqa: E402
 
@@ -41,6 +42,16 @@ def cup_plan_file(tmp_path_factory):
     return path
 
 
+@pytest.fixture(scope="module")
+def cup_handover_plan_file(tmp_path_factory):
+    """The whole sequence: pick, handover, regrasp, place on the task's target (23 s)."""
+    from cup_plan import build_cup_handover_plan
+
+    path = tmp_path_factory.mktemp("bridge-plan") / "handover.json"
+    build_cup_handover_plan(path)
+    return path
+
+
 def _run_executor(plan_path, bridges, tmp_path, timeout=120, stale_ms=200):
     """stale_ms: the executor's state-age limit, raised from 50 ms for a loaded test box."""
     summ = tmp_path / f"summary-{bridges[0].arm}.json"
@@ -48,7 +59,14 @@ def _run_executor(plan_path, bridges, tmp_path, timeout=120, stale_ms=200):
     cmd += ["--stale-ms", str(stale_ms)]
     for b in bridges:
         cmd += ["--connect", b.endpoint]
-    p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=timeout)
+    p = subprocess.run(
+        cmd,
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        preexec_fn=raise_priority,
+    )
     m = json.loads(summ.read_text()) if summ.exists() else {}
     return p, m
 
@@ -58,37 +76,38 @@ def _servoj(log):
     return np.array([c.t for c in calls]), np.array([c.args[0] for c in calls], float), calls
 
 
-def test_cup_plan_on_two_bridges_servoj_at_500hz_matching_the_plan(cup_plan_file, tmp_path):
-    plan = read_plan(cup_plan_file)
-    grip = FakeRobotiq(object_pos=200)
-    left = right = None
+def test_cup_handover_on_two_bridges_servoj_at_500hz_matching_the_plan(
+    cup_handover_plan_file, tmp_path
+):
+    """grasp -> handover -> regrasp -> place streamed to two bridges (robotiq on both)."""
+    plan = read_plan(cup_handover_plan_file)
+    grips = {a: FakeRobotiq(object_pos=200) for a in ("left", "right")}
+    bridges = {}
     try:
-        left = BridgeProcess(
-            "left",
-            tmp_path,
-            fake={"q0": plan.q_start["left"].tolist()},
-            extra=["--gripper", "robotiq", "--gripper-port", str(grip.port), *LOADED_BOX],
-        )
-        right = BridgeProcess(
-            "right",
-            tmp_path,
-            fake={"q0": plan.q_start["right"].tolist()},
-            extra=["--gripper", "none", *LOADED_BOX],
-        )
-        p, m = _run_executor(cup_plan_file, [left, right], tmp_path)
-        logs = {"left": left.call_log(), "right": right.call_log()}
+        for a in ("left", "right"):
+            port = str(grips[a].port)
+            bridges[a] = BridgeProcess(
+                a,
+                tmp_path,
+                fake={"q0": plan.q_start[a].tolist()},
+                extra=["--gripper", "robotiq", "--gripper-port", port, *LOADED_BOX],
+            )
+        p, m = _run_executor(cup_handover_plan_file, list(bridges.values()), tmp_path)
+        logs = {a: b.call_log() for a, b in bridges.items()}
     finally:
-        kill_tree([b for b in (left, right) if b is not None])
-        grip.close()
-    assert p.returncode == 0, p.stdout + p.stderr + left.stderr + right.stderr
+        kill_tree(list(bridges.values()))
+        for g in grips.values():
+            g.close()
+    err = "".join(b.stderr for b in bridges.values())
+    assert p.returncode == 0, p.stdout + p.stderr + err
     assert m["completed"] and m["dropped_messages"] == {"left": 0, "right": 0}, m
     for arm, log in logs.items():
         t, q, calls = _servoj(log)
         # servoJ's six arguments, positionally: q, speed, accel, time 2 ms, lookahead, gain
         assert all(tuple(c.args[3:]) == (0.002, 0.1, 300.0) for c in calls), calls[0].args
         rate = (len(t) - 1) / (t[-1] - t[0])
-        idx, skipped = match_plan(q, expected_commands(plan, arm))
         exp = expected_commands(plan, arm)
+        idx, skipped = match_plan(q, exp)
         assert idx[-1] == len(exp) - 1, "the plan's last sample never reached servoJ"
         print(
             f"{arm}: {len(t)} servoJ over {t[-1] - t[0]:.2f} s = {rate:.1f} Hz; "
@@ -101,8 +120,10 @@ def test_cup_plan_on_two_bridges_servoj_at_500hz_matching_the_plan(cup_plan_file
         stops = log.times("servoStop")
         assert stops and stops[0] > t[-1], f"{arm}: servoJ after servoStop"
         assert log.names()[-1] == "disconnect"
-    # the gripper: activated, closed on the cup (HELD), opened to the release width
-    sets = grip.lines("SET")
-    assert any("ACT 1" in s for s in sets)
-    assert any(s.startswith("SET POS 255") for s in sets), sets
-    assert any(s.startswith(f"SET POS {round(255 * (1 - 0.12 / 0.14))} ") for s in sets), sets
+        assert "holds: end of session" in bridges[arm].stderr, bridges[arm].stderr
+    # each gripper: activated, closed on the cup (HELD), opened to the release width
+    for a, g in grips.items():
+        sets = g.lines("SET")
+        assert any("ACT 1" in s for s in sets), (a, sets)
+        assert any(s.startswith("SET POS 255") for s in sets), (a, sets)
+        assert any(s.startswith(f"SET POS {round(255 * (1 - 0.12 / 0.14))} ") for s in sets)

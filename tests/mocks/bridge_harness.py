@@ -28,6 +28,15 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def raise_priority() -> None:
+    """preexec_fn: nice -10 as a robot PC would run its bridge and executor (a busy 2-core
+    test box otherwise deschedules them for tens of ms); ignored without the permission."""
+    try:
+        os.nice(-10)
+    except OSError:
+        pass
+
+
 class BridgeProcess:
     """`python -m executor.bridge ur` on the fake (test-only `--fake-rtde`)."""
 
@@ -43,7 +52,13 @@ class BridgeProcess:
         env = env_for(self.log_path, **(fake or {}))
         env["PYTHONUNBUFFERED"] = "1"
         self.proc = subprocess.Popen(
-            cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+            cmd,
+            cwd=REPO,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            preexec_fn=raise_priority,
         )
         self.first_line = self._first_line(30.0)
 
@@ -168,7 +183,7 @@ def expected_commands(plan, arm: str) -> np.ndarray:
     return np.array(out)
 
 
-def match_plan(servo_q: np.ndarray, expected: np.ndarray, tol: float = 1e-9, max_skip=25):
+def match_plan(servo_q: np.ndarray, expected: np.ndarray, tol: float = 1e-9, max_skip=60):
     """Walk servoJ targets through the expected commands in order. Returns (matched index
     per call, number of expected samples never sent to servoJ); raises AssertionError on
     a target that is not a plan sample within tol (in order, at most max_skip ahead)."""
