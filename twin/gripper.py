@@ -30,16 +30,21 @@ class GripperGeometry:
     #: -1 (left finger, shifts by -width/2 in x), +1 (right finger), 0 (palm)
     boxes: tuple
 
-    def collision_spheres(self, width: float, spacing: float = 0.02) -> np.ndarray:
+    def collision_spheres(
+        self, width: float, spacing: float = 0.02, finger_spacing: float | None = None
+    ) -> np.ndarray:
         """Spheres (K, 4) = [x, y, z, r] in the grasp frame covering the collision geoms.
 
-        width: [m] opening between the pads.
+        width: [m] opening between the pads; spacing: [m] sphere grid on the palm;
+        finger_spacing: [m] finer grid on fingers and pads (default: spacing), so the spheres
+        hug the fingertips that must come close to tables and bin floors.
         """
         out = []
         for _name, c, h, side in self.boxes:
             c = np.array(c, dtype=float)
             c[0] += side * width / 2.0
-            out.append(_cover_box(c, np.asarray(h), spacing))
+            sp = spacing if side == 0 or finger_spacing is None else finger_spacing
+            out.append(_cover_box(c, np.asarray(h), sp))
         return np.concatenate(out, axis=0)
 
 

@@ -93,7 +93,9 @@ def build_context(
         T_base_world={a: _t(np.linalg.inv(cell.T_world_base(a))) for a in (H, R)},
         q_home={a: _t(cell.home(a)) for a in (H, R)},
         spheres=_t(
-            np.concatenate([g.collision_spheres(grip_width, spacing=0.025), wrist_spheres()])
+            np.concatenate(
+                [g.collision_spheres(grip_width, 0.025, finger_spacing=0.01), wrist_spheres()]
+            )
         ),
         spheres_coarse=_t(g.collision_spheres(grip_width, spacing=0.045)),
         tcp_z=g.tcp_z,

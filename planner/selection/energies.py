@@ -42,7 +42,7 @@ class EnergyWeights:
 
 @dataclass(frozen=True)
 class EnergyParams:
-    margin: float = 0.02  #: [m] delta of the collision penalty v = max(0, delta - d_min)
+    margin: float = 0.01  #: [m] delta of the collision penalty v = max(0, delta - d_min)
     softmin_tau: float = 0.004  #: [m] temperature of the soft-min over spheres
     d_safe: float = 0.03  #: [m] required gripper-gripper clearance at the regrasp
     ik_pos_tol: float = 0.02  #: [m] a SubnetIK hypothesis counts as valid below this FK error

@@ -85,6 +85,17 @@ class Selector:
         self.disc = disc or Discriminator.load()
         self.sampler = GuidedSampler(self.ctx, self.prior, self.ik)
         self.filter = TupleFilter(self.ctx.scene, self.ctx.perception.P_object)
+        from planner.grasp.labels import REASONS, GraspLabeler
+        from planner.grasp.objects import from_trimesh_parts
+
+        #: label reasons that make a grasp fail for sure: the pads miss the object, it does
+        #: not fit the stroke, the gripper penetrates it (friction, contact area and centring
+        #: are conservative tests that physics often passes: the discriminator weighs those)
+        self.fatal = [REASONS.index(r) for r in ("miss", "too_wide", "collision")]
+        task_ = self.ctx.scene.task
+        self.labeler = GraspLabeler(
+            from_trimesh_parts(task_.name, task_.object_parts(), task_.object_mass)
+        )
         self.context_s = time.perf_counter() - t0
 
     def select(self, cfg: SamplerConfig, log=None) -> Selection:
@@ -109,10 +120,21 @@ class Selector:
             feasible=fr.cf > 0,
             cf=fr.cf,
             n=N,
-            lost=fr.lost,
+            lost=dict(fr.lost),
             mean_terms={k: float(v.mean()) for k, v in terms.items()}
             | {"conf": float(conf.mean())},
         )
+        # grasp quality of the survivors, geometrically (the labels of the grasp data)
+        for key, G_ in (("pk", out.G_pk), ("pl", out.G_pl)):
+            idx = np.flatnonzero(fr.feasible)
+            if len(idx):
+                reason = self.labeler.label(G_.numpy().astype(float)[idx]).reason
+                ok = ~np.isin(reason, self.fatal)
+                fr.feasible[idx[~ok]] = False
+                fr.lost[f"{key}_grasp"] = int((~ok).sum())
+            else:
+                fr.lost[f"{key}_grasp"] = 0
+        sel.lost.update(pk_grasp=fr.lost["pk_grasp"], pl_grasp=fr.lost["pl_grasp"])
         confident = (conf_pk >= cfg.min_confidence) & (conf_pl >= cfg.min_confidence)
         sel.lost["low_confidence"] = int((fr.feasible & ~confident).sum())
         if (fr.feasible & confident).any():
@@ -135,7 +157,7 @@ class Selector:
             sel.composite = float(comp.max())
         else:
             sel.feasible = False
-            stages = (*STAGES, "low_confidence")
+            stages = (*STAGES, "pk_grasp", "pl_grasp", "low_confidence")
             worst = max(stages, key=lambda s: sel.lost[s])
             sel.reason = (
                 f"no feasible tuple among {N}: lost per filter "
