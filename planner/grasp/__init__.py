@@ -6,10 +6,11 @@ Public API (object frame of the given cloud; grasp frame of DESIGN §3):
   ``.scheduler`` (alpha, alpha_bar, beta, sigma, timesteps), ``.sample(P, n, seed)``,
   ``.to_pose(x, feats)`` / ``.from_pose(T, feats)``.
 - ``Discriminator.load()``: ``.score(P, T_obj_grasp) -> conf (B,) in [0, 1]``.
+- ``sample_ranked(P, n, seed)``: sample 4 n, keep the n most confident (GraspGen-style).
 """
 
 from .objects import GraspObject, from_trimesh_parts, make_object
-from .prior import CloudFeatures, Discriminator, GraspPrior
+from .prior import CloudFeatures, Discriminator, GraspPrior, sample_ranked
 from .representation import D, flip_about_approach, from_pose, to_pose
 from .scheduler import DDPMScheduler
 
@@ -24,5 +25,6 @@ __all__ = [
     "from_pose",
     "from_trimesh_parts",
     "make_object",
+    "sample_ranked",
     "to_pose",
 ]

@@ -43,9 +43,11 @@ class CloudFeatures:
 class GraspPrior:
     """Diffusion prior eps_theta(x_t, t | P) over grasps of one object cloud."""
 
-    def __init__(self, net: NoisePredictor, t_scale: float):
+    def __init__(self, net: NoisePredictor, t_scale: float, tcp_offset: float = 0.0):
         self.net = net.eval()
         self.t_scale = float(t_scale)  #: [m] translation scale of the grasp vector
+        self.tcp_offset = float(tcp_offset)  #: [m] x encodes the point this far along +z
+        self.noise_scale = 1.0  #: default reverse-step noise multiplier of sample()
         self.scheduler = DDPMScheduler.cosine(net.T)
         self.dim = rep.D
 
@@ -55,7 +57,9 @@ class GraspPrior:
         ck = torch.load(path, map_location="cpu", weights_only=False)
         net = NoisePredictor(NetConfig(**ck["config"]), ck["T"])
         net.load_state_dict({k: v.float() for k, v in ck["state_dict"].items()})
-        return GraspPrior(net, ck["t_scale"])
+        prior = GraspPrior(net, ck["t_scale"], ck.get("tcp_offset", 0.0))
+        prior.noise_scale = float(ck.get("noise_scale", 1.0))
+        return prior
 
     def save(self, path: str | Path = PRIOR_CKPT, **meta) -> None:
         sd = {k: v.half() if v.is_floating_point() else v for k, v in self.net.state_dict().items()}
@@ -64,6 +68,8 @@ class GraspPrior:
                 "config": self.net.cfg.to_dict(),
                 "T": self.net.T,
                 "t_scale": self.t_scale,
+                "tcp_offset": self.tcp_offset,
+                "noise_scale": self.noise_scale,
                 "state_dict": sd,
                 "meta": meta,
             },
@@ -94,31 +100,39 @@ class GraspPrior:
 
     def to_pose(self, x: torch.Tensor, feats: CloudFeatures) -> torch.Tensor:
         """x (..., 9) -> T_obj_grasp (..., 4, 4), differentiable."""
-        return rep.to_pose(x, self.t_scale, feats.center)
+        return rep.to_pose(x, self.t_scale, feats.center, self.tcp_offset)
 
     def from_pose(self, T: torch.Tensor, feats: CloudFeatures) -> torch.Tensor:
         """T_obj_grasp (..., 4, 4) -> x (..., 9), differentiable."""
-        return rep.from_pose(T, self.t_scale, feats.center)
+        return rep.from_pose(T, self.t_scale, feats.center, self.tcp_offset)
 
     @torch.no_grad()
-    def sample_x(self, feats: CloudFeatures, n: int, seed: int = 0) -> torch.Tensor:
-        """Plain DDPM ancestral sampling -> x_0 (n, 9)."""
+    def sample_x(
+        self, feats: CloudFeatures, n: int, seed: int = 0, noise_scale: float = 1.0
+    ) -> torch.Tensor:
+        """DDPM ancestral sampling -> x_0 (n, 9); noise_scale < 1 lowers the temperature."""
         g = torch.Generator().manual_seed(int(seed))
         sch = self.scheduler
         x = torch.randn(n, rep.D, generator=g)
         for t in sch.timesteps:
             e = self.eps(x, t, feats)
-            z = torch.randn(n, rep.D, generator=g) if t > 1 else torch.zeros(n, rep.D)
+            z = torch.randn(n, rep.D, generator=g) * noise_scale if t > 1 else torch.zeros(n, rep.D)
             x = sch.step(x, t, e, z)
         return x
 
-    def sample(self, P, n: int = 200, seed: int = 0) -> np.ndarray:
-        """n grasps T_obj_grasp (n, 4, 4) float32 for the cloud P (N, 3) [m], object frame."""
+    def sample(
+        self, P, n: int = 200, seed: int = 0, noise_scale: float | None = None
+    ) -> np.ndarray:
+        """n grasps T_obj_grasp (n, 4, 4) float32 for the cloud P (N, 3) [m], object frame.
+
+        noise_scale: reverse-step noise multiplier (default: the checkpoint's, see model card).
+        """
         if n < 1:
             raise ValueError(f"number of grasps must be >= 1, got {n}")
         feats = self.encode(P, seed)
         with torch.no_grad():
-            return self.to_pose(self.sample_x(feats, n, seed), feats).numpy()
+            ns = self.noise_scale if noise_scale is None else noise_scale
+            return self.to_pose(self.sample_x(feats, n, seed, ns), feats).numpy()
 
 
 class Discriminator:
@@ -153,3 +167,23 @@ class Discriminator:
         T = check_poses(T_obj_grasp)
         Ps = torch.from_numpy(subsample(P, self.n_points, seed))
         return torch.sigmoid(self.logits(Ps, torch.from_numpy(T))).numpy()
+
+
+def sample_ranked(
+    P,
+    n: int = 50,
+    seed: int = 0,
+    oversample: int = 4,
+    prior: GraspPrior | None = None,
+    disc: Discriminator | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """GraspGen-style inference: sample n * oversample grasps, keep the n most confident.
+
+    Returns T_obj_grasp (n, 4, 4) and conf (n,), sorted by decreasing confidence.
+    """
+    prior = prior or GraspPrior.load()
+    disc = disc or Discriminator.load()
+    T = prior.sample(P, n * oversample, seed)
+    conf = disc.score(P, T, seed)
+    order = np.argsort(-conf, kind="stable")[:n]
+    return T[order], conf[order]

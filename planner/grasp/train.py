@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from twin.gripper import gripper_geometry
+
 from . import representation as rep
 from .data import DataConfig, generate, label_precision, objects
 from .labels import GraspLabeler
@@ -67,7 +69,13 @@ def train_generator(data, cfg: NetConfig, args, log) -> tuple[NoisePredictor, fl
     recs = [r for r in data["train"] if r["y"].sum() >= 8]
     bat = Batcher(recs, rng)
     pos = [np.flatnonzero(r["y"]) for r in recs]
-    allT = np.concatenate([r["T"][p][:, :3, 3] - c for r, p, c in zip(recs, pos, bat.centers)])
+    off = args.tcp_offset
+    allT = np.concatenate(
+        [
+            r["T"][p][:, :3, 3] + off * r["T"][p][:, :3, 2] - c
+            for r, p, c in zip(recs, pos, bat.centers)
+        ]
+    )
     t_scale = float(np.sqrt((allT**2).sum(1).mean()))
     sch = DDPMScheduler.cosine(args.steps)
     net = NoisePredictor(cfg, args.steps)
@@ -80,7 +88,7 @@ def train_generator(data, cfg: NetConfig, args, log) -> tuple[NoisePredictor, fl
         yaw = yaw_matrix(rng.uniform(0, 2 * np.pi, O))
         P = torch.from_numpy(bat.clouds(idx, cfg.n_points, yaw)) / POINT_SCALE
         T = np.stack([bat.grasps(i, rng.choice(pos[i], B), yaw[j]) for j, i in enumerate(idx)])
-        x0 = rep.from_pose(torch.from_numpy(T).float(), t_scale)
+        x0 = rep.from_pose(torch.from_numpy(T).float(), t_scale, None, off)
         t = torch.randint(1, args.steps + 1, (O, B))
         e = torch.randn_like(x0)
         pred = net(sch.q_sample(x0, t, e), t, net.encode(P))
@@ -132,6 +140,9 @@ def train_discriminator(data, cfg: NetConfig, args, log) -> tuple[GraspDiscrimin
     pools = [disc_pools(r) for r in recs]
     weights = np.array([0.3, 0.2, 0.25, 0.25])
     net = GraspDiscriminatorNet(cfg)
+    if args.disc_init is not None:
+        net.load_state_dict(Discriminator.load(args.disc_init).net.state_dict())
+        log(f"discriminator: warm start from {args.disc_init}")
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, args.lr, total_steps=args.disc_iters)
     O, B = args.disc_objects, args.disc_grasps
@@ -183,6 +194,7 @@ def parse(argv=None) -> argparse.Namespace:
     ap.add_argument("--n-train", type=int, default=DataConfig.n_train)
     ap.add_argument("--n-test", type=int, default=DataConfig.n_test)
     ap.add_argument("--steps", type=int, default=10, help="diffusion steps T")
+    ap.add_argument("--n-keys", type=int, default=NetConfig.n_keys, help="attended points")
     ap.add_argument("--gen-iters", type=int, default=6000)
     ap.add_argument("--disc-iters", type=int, default=3000)
     ap.add_argument("--objects-per-batch", type=int, default=16)
@@ -191,10 +203,15 @@ def parse(argv=None) -> argparse.Namespace:
     ap.add_argument("--disc-objects", type=int, default=8)
     ap.add_argument("--gen-samples", type=int, default=128, help="on-generator samples/object")
     ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument(
+        "--tcp-offset", type=float, default=gripper_geometry().tcp_z, help="[m] see representation"
+    )
+    ap.add_argument("--noise-scale", type=float, default=1.0, help="default sampling noise")
     ap.add_argument("--workers", type=int, default=2, help="data generation processes")
     ap.add_argument("--log-every", type=int, default=200)
     ap.add_argument("--out", type=Path, default=CHECKPOINTS)
     ap.add_argument("--prior", type=Path, default=None, help="reuse this generator checkpoint")
+    ap.add_argument("--disc-init", type=Path, default=None, help="warm-start discriminator")
     return ap.parse_args(argv)
 
 
@@ -211,14 +228,15 @@ def main(argv=None) -> None:
     prec = label_precision(data)
     log(f"label precision vs physics: {prec}")
     t_data = time.time() - t0
-    cfg = NetConfig()
+    cfg = NetConfig(n_keys=args.n_keys)
     args.out.mkdir(parents=True, exist_ok=True)
     if args.prior is not None:
         prior, gl = GraspPrior.load(args.prior), [float("nan")] * 200
         log(f"generator: loaded {args.prior}")
     else:
         net, t_scale, gl = train_generator(data, cfg, args, log)
-        prior = GraspPrior(net, t_scale)
+        prior = GraspPrior(net, t_scale, args.tcp_offset)
+        prior.noise_scale = args.noise_scale
         prior.save(args.out / "grasp_prior.pt", stage="generator only")
     t_gen = time.time() - t0 - t_data
     train_objs = objects(dcfg)[0]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from planner.grasp import representation as rep
@@ -20,15 +21,19 @@ def _box_grasp(half_x: float, depth: float = 0.19) -> np.ndarray:
     return T
 
 
-def test_pose_round_trip_and_orthonormal():
+@pytest.mark.parametrize("offset", [0.0, 0.19])
+def test_pose_round_trip_and_orthonormal(offset):
     g = torch.Generator().manual_seed(0)
     x = torch.randn(50, rep.D, generator=g)
-    T = rep.to_pose(x, 0.2, torch.tensor([0.01, 0.0, -0.02]))
+    c = torch.tensor([0.01, 0.0, -0.02])
+    T = rep.to_pose(x, 0.2, c, offset)
     R = T[:, :3, :3]
     assert torch.allclose(R.transpose(1, 2) @ R, torch.eye(3).expand(50, 3, 3), atol=1e-5)
     assert torch.allclose(torch.linalg.det(R), torch.ones(50), atol=1e-5)
-    x2 = rep.from_pose(T, 0.2, torch.tensor([0.01, 0.0, -0.02]))
-    assert torch.allclose(rep.to_pose(x2, 0.2, torch.tensor([0.01, 0.0, -0.02])), T, atol=1e-5)
+    x2 = rep.from_pose(T, 0.2, c, offset)
+    assert torch.allclose(rep.to_pose(x2, 0.2, c, offset), T, atol=1e-5)
+    # x encodes the point `offset` along the approach axis
+    assert torch.allclose(x2[:, :3] * 0.2 + c, T[:, :3, 3] + offset * T[:, :3, 2], atol=1e-5)
     Tf = rep.flip_about_approach(T)
     assert torch.allclose(Tf[:, :3, 2], T[:, :3, 2]) and torch.allclose(Tf[:, :3, 0], -T[:, :3, 0])
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from planner.grasp import Discriminator, GraspPrior, from_trimesh_parts
+from planner.grasp import Discriminator, GraspPrior, from_trimesh_parts, sample_ranked
 from planner.grasp.labels import GraspLabeler
 
 
@@ -32,7 +32,7 @@ def _task_object(name: str):
 
 def test_checkpoints_load(prior, disc):
     assert prior.scheduler.T == 10
-    assert prior.t_scale > 0.05
+    assert 0.01 < prior.t_scale < 0.5 and prior.tcp_offset in (0.0, 0.19)
     n = sum(p.numel() for p in prior.net.parameters())
     assert n > 10_000 and all(torch.isfinite(p).all() for p in prior.net.parameters())
     assert disc.n_points > 0
@@ -49,10 +49,19 @@ def test_samples_touch_without_penetrating(prior, disc, name):
     assert conf.shape == (200,) and ((conf >= 0) & (conf <= 1)).all()
     pen, miss = GraspLabeler(obj).penetration_miss(T)
     good = ~pen & ~miss
-    assert good.mean() >= 0.8, f"{name}: only {good.mean():.2f} neither penetrate nor miss"
-    # the discriminator ranks: its top-50 are at least as good as all 200
+    # raw diffusion samples: about 55-80 % are good on these objects (model card); floor 45 %
+    assert good.mean() >= 0.45, f"{name}: only {good.mean():.2f} of raw samples are good"
+    # sampled and ranked (the top 50 of 200 by confidence): >= 80 % good
     top = np.argsort(-conf)[:50]
-    assert good[top].mean() >= good.mean() - 1e-9
+    assert good[top].mean() >= 0.8, f"{name}: top-50 only {good[top].mean():.2f} good"
+    assert good[top].mean() > good.mean()
+
+
+def test_sample_ranked(prior, disc):
+    _, cloud = _task_object("t_brick")
+    T, conf = sample_ranked(cloud, 20, seed=1, prior=prior, disc=disc)
+    assert T.shape == (20, 4, 4) and conf.shape == (20,)
+    assert np.all(np.diff(conf) <= 0)
 
 
 def test_sampling_is_seeded(prior):
