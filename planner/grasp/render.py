@@ -2,7 +2,7 @@
 
 Offscreen MuJoCo rendering (MUJOCO_GL=egl): the object's convex parts plus one gripper copy
 per grasp at its pose (fingers at the contact opening), the top grasps by confidence green,
-the rest grey-blue.
+the rest grey-blue, grippers translucent so the object shows through.
 """
 
 from __future__ import annotations
@@ -22,9 +22,9 @@ from .prior import Discriminator, GraspPrior
 
 
 def grasp_picture(
-    obj: GraspObject, T: np.ndarray, widths: np.ndarray, good: np.ndarray, size=(960, 720)
+    obj: GraspObject, T: np.ndarray, widths: np.ndarray, good: np.ndarray, size=(720, 600)
 ) -> np.ndarray:
-    """RGB image (H, W, 3) of grasps T (G, 4, 4) on obj (object frame = world)."""
+    """RGB image (H, 2 W, 3), two views of grasps T (G, 4, 4) on obj (object frame = world)."""
     s = mujoco.MjSpec()
     s.visual.global_.offwidth, s.visual.global_.offheight = size
     s.worldbody.add_light(pos=[0.3, -0.3, 0.8], dir=[-0.3, 0.3, -0.8], diffuse=[0.8] * 3)
@@ -58,7 +58,7 @@ def grasp_picture(
     for i in range(len(T)):
         for side in ("left", "right"):
             d.qpos[m.joint(f"g{i}/finger_{side}_joint").qposadr[0]] = widths[i] / 2
-        rgba = [0.2, 0.75, 0.3, 1] if good[i] else [0.55, 0.6, 0.75, 0.45]
+        rgba = [0.2, 0.75, 0.3, 0.3] if good[i] else [0.55, 0.6, 0.75, 0.25]
         for g in range(m.ngeom):
             name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
             if m.geom_group[g] == 2 and m.geom_bodyid[g] and name == "":
@@ -68,12 +68,15 @@ def grasp_picture(
     mujoco.mj_forward(m, d)
     opt = mujoco.MjvOption()
     opt.geomgroup[:] = [1, 0, 1, 0, 0, 0]
-    cam = mujoco.MjvCamera()
-    cam.lookat[:] = [0, 0, 0.02]
-    cam.distance, cam.azimuth, cam.elevation = 0.75, 135, -30
+    views = []
     with mujoco.Renderer(m, size[1], size[0]) as r:
-        r.update_scene(d, cam, opt)
-        return r.render()
+        for az, el in ((135, -30), (45, 35)):
+            cam = mujoco.MjvCamera()
+            cam.lookat[:] = 0.4 * T[:, :3, 3].mean(0)
+            cam.distance, cam.azimuth, cam.elevation = 0.7, az, el
+            r.update_scene(d, cam, opt)
+            views.append(r.render())
+    return np.concatenate(views, axis=1)
 
 
 def main(argv=None) -> None:
@@ -81,7 +84,7 @@ def main(argv=None) -> None:
     ap.add_argument("task", nargs="?", default="cup")
     ap.add_argument("-o", "--out", type=Path, default=Path("docs/grasp_samples.png"))
     ap.add_argument("--n", type=int, default=200, help="grasps sampled")
-    ap.add_argument("--show", type=int, default=24, help="grasps drawn (top by confidence)")
+    ap.add_argument("--show", type=int, default=12, help="grasps drawn (top by confidence)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
