@@ -30,6 +30,7 @@ from twin import protocol as P
 from twin.robot_side import ArmServer, Reading
 
 DIAG_EVERY = 50  #: periods between diagnostics on `<prefix>/<arm>/ur` (10 Hz)
+END_GRACE_S = 0.004  #: [s] after the executor's token goes, wait this long for its END
 MAX_LATE = 0.05  #: [s] behind schedule by more than this: re-anchor (never burst servoJ)
 
 
@@ -37,13 +38,15 @@ class BridgeArmServer(ArmServer):
     """ArmServer for a real arm (see the module docstring). backend: UrArm or UrDryRun."""
 
     def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
+        # before ArmServer.__init__: its subscribers may call back at once
         self.clamped = 0  #: setpoints clamped to the joint speed limit
         self.first_clamped_seq = 0
         self.holds: list[tuple[float, str]] = []  #: (monotonic time, why) of every servoStop
         self._target: np.ndarray | None = None  # last servoJ target of this session
         self._loop_session: int | None = None
         self._hold_why = ""
+        self._lost_wall: float | None = None  # executor token gone, loss not yet judged
+        super().__init__(*args, **kwargs)
 
     # --- Zenoh thread -----------------------------------------------------------------------
     def _drop(self, err: P.ProtocolError) -> None:
@@ -53,18 +56,32 @@ class BridgeArmServer(ArmServer):
             self._hold_locked(P.Fault(0))
 
     def _on_executor(self, sample) -> None:
-        # the executor ends every run with an END setpoint and then drops its token at once:
-        # when that END is already queued, apply it next period (a clean end, no fault)
-        # instead of flagging EXECUTOR_LOST
+        # The executor ends every run with an END setpoint and drops its token right after;
+        # Zenoh may deliver the token's removal first. So a loss while tracking is judged by
+        # the loop after END_GRACE_S: an END by then is a clean end, else EXECUTOR_LOST.
+        # Meanwhile no new setpoint is applied (the arm stays on its last target).
         if sample.kind == zenoh.SampleKind.DELETE:
             with self._lock:
-                ends = [sp for sp in self._pending if sp.flags & P.SERVO_END]
-                if self.mode == P.Mode.TRACKING and ends:
-                    self.executor_alive = False
-                    self._pending.clear()
-                    self._pending.append(ends[-1])
+                self.executor_alive = False
+                if self.mode == P.Mode.TRACKING:
+                    self._lost_wall = time.monotonic()
                     return
+        else:
+            self._lost_wall = None
         super()._on_executor(sample)
+
+    def _judge_executor_loss(self) -> None:
+        with self._lock:
+            if self._lost_wall is None:
+                return
+            ends = [sp for sp in self._pending if sp.flags & P.SERVO_END]
+            self._pending.clear()
+            if ends or self.mode != P.Mode.TRACKING:
+                self._pending.extend(ends[-1:])  # applied this period: IDLE, no fault
+                self._lost_wall = None
+            elif time.monotonic() - self._lost_wall >= END_GRACE_S:
+                self._lost_wall = None
+                self._hold_locked(P.Fault.EXECUTOR_LOST)
 
     def _hold_locked(self, fault: P.Fault) -> None:
         why = self._hold_why or (fault.name if fault else "end of session")
@@ -109,6 +126,7 @@ class BridgeArmServer(ArmServer):
             self._loop_session = self.session_id
             self._target = None
             self.backend.begin_session()
+        self._judge_executor_loss()
         sp = self.take_realtime()
         if sp is not None:
             self.apply(sp)
