@@ -1,74 +1,28 @@
 """The UR bridge end to end: the executor streams the cup plan over Zenoh (loopback, peer
 mode, scouting off) to two bridge processes (left, right) running on the ur_rtde fake."""
 
-import json
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 HERE = Path(__file__).resolve().parent
 for p in (HERE.parent / "mocks", HERE, HERE.parent / "twin"):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
-from bridge_harness import (  # noqa: E402
-    REPO,
+from bridge_harness import (  # noqa: E402, F401 (fixtures)
+    LOADED_BOX,
     BridgeProcess,
+    cup_handover_plan_file,
     expected_commands,
     kill_tree,
     match_plan,
-    raise_priority,
+    run_executor,
 )
 from fake_robotiq import FakeRobotiq  # noqa: E402
 
 from planner.plan import read_plan  # noqa: E402
-
-EXEC = [sys.executable, "-m", "executor", "run"]
-#: the full-run tests tolerate a descheduled executor on a busy 2-core box; the 20 ms
-#: default setpoint timeout is what test_bridge_safety.py checks
-LOADED_BOX = ["--setpoint-timeout", "0.1"]
-
-
-@pytest.fixture(scope="module")
-def cup_plan_file(tmp_path_factory):
-    """Left picks the cup, carries it 12 cm, places it; right makes a small pan move."""
-    from cup_plan import build_cup_plan
-
-    path = tmp_path_factory.mktemp("bridge-plan") / "plan.json"
-    build_cup_plan(path)
-    return path
-
-
-@pytest.fixture(scope="module")
-def cup_handover_plan_file(tmp_path_factory):
-    """The whole sequence: pick, handover, regrasp, place on the task's target (23 s)."""
-    from cup_plan import build_cup_handover_plan
-
-    path = tmp_path_factory.mktemp("bridge-plan") / "handover.json"
-    build_cup_handover_plan(path)
-    return path
-
-
-def _run_executor(plan_path, bridges, tmp_path, timeout=120, stale_ms=200):
-    """stale_ms: the executor's state-age limit, raised from 50 ms for a loaded test box."""
-    summ = tmp_path / f"summary-{bridges[0].arm}.json"
-    cmd = EXEC + [str(plan_path), "--no-rrd", "--quiet", "--summary", str(summ)]
-    cmd += ["--stale-ms", str(stale_ms)]
-    for b in bridges:
-        cmd += ["--connect", b.endpoint]
-    p = subprocess.run(
-        cmd,
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        preexec_fn=raise_priority,
-    )
-    m = json.loads(summ.read_text()) if summ.exists() else {}
-    return p, m
 
 
 def _servoj(log):
@@ -77,7 +31,8 @@ def _servoj(log):
 
 
 def test_cup_handover_on_two_bridges_servoj_at_500hz_matching_the_plan(
-    cup_handover_plan_file, tmp_path
+    cup_handover_plan_file,  # noqa: F811
+    tmp_path,
 ):
     """grasp -> handover -> regrasp -> place streamed to two bridges (robotiq on both)."""
     plan = read_plan(cup_handover_plan_file)
@@ -92,7 +47,7 @@ def test_cup_handover_on_two_bridges_servoj_at_500hz_matching_the_plan(
                 fake={"q0": plan.q_start[a].tolist()},
                 extra=["--gripper", "robotiq", "--gripper-port", port, *LOADED_BOX],
             )
-        p, m = _run_executor(cup_handover_plan_file, list(bridges.values()), tmp_path)
+        p, m = run_executor(cup_handover_plan_file, list(bridges.values()), tmp_path)
         logs = {a: b.call_log() for a, b in bridges.items()}
     finally:
         kill_tree(list(bridges.values()))

@@ -21,8 +21,16 @@ for p in (HERE.parent / "mocks", HERE, HERE.parent / "twin"):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
-from bridge_harness import REPO, BridgeProcess, RawClient, kill_tree, stream  # noqa: E402
-from test_bridge import LOADED_BOX, _run_executor, cup_plan_file  # noqa: E402, F401
+from bridge_harness import (  # noqa: E402, F401 (fixtures)
+    LOADED_BOX,
+    REPO,
+    BridgeProcess,
+    RawClient,
+    cup_plan_file,
+    kill_tree,
+    run_executor,
+    stream,
+)
 
 from planner.plan import read_plan, write_plan  # noqa: E402
 from twin import protocol as P  # noqa: E402
@@ -158,7 +166,7 @@ def test_protective_stop_reaches_the_executor_and_aborts(cup_plan_file, tmp_path
             fake={"q0": plan.q_start["right"].tolist()},
             extra=["--gripper", "none", *LOADED_BOX],
         )
-        p, m = _run_executor(cup_plan_file, [left, right], tmp_path)
+        p, m = run_executor(cup_plan_file, [left, right], tmp_path)
         log = left.call_log()
         right.stop()
     finally:
@@ -185,7 +193,7 @@ def test_dry_run_never_calls_servoj(cup_plan_file, tmp_path):  # noqa: F811
             fake = {"q0": plan.q_start[arm].tolist()}
             bridges.append(BridgeProcess(arm, tmp_path, fake, ["--dry-run", *LOADED_BOX]))
         assert "(dry run)" in bridges[0].first_line
-        p, m = _run_executor(path, bridges, tmp_path)
+        p, m = run_executor(path, bridges, tmp_path)
         logs = [b.call_log() for b in bridges]
     finally:
         kill_tree(bridges)

@@ -5,6 +5,7 @@ Everything on loopback with fresh ports; Zenoh peer mode with scouting off (twin
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
@@ -15,11 +16,15 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from fake_rtde import CallLog, env_for
 
 MOCKS = Path(__file__).resolve().parent
 REPO = MOCKS.parent.parent
 FAKE_RTDE = MOCKS / "fake_rtde.py"
+for _p in (REPO / "tests" / "executor", REPO / "tests" / "twin"):  # cup_plan, grasp_scripts
+    if str(_p) not in sys.path:
+        sys.path.insert(0, str(_p))
 
 
 def free_port() -> int:
@@ -205,3 +210,48 @@ def kill_tree(procs) -> None:
     for p in procs:
         if p.proc.poll() is None:
             os.kill(p.proc.pid, signal.SIGKILL)
+
+
+EXEC = [sys.executable, "-m", "executor", "run"]
+#: the full-run tests tolerate a descheduled executor on a busy 2-core box; the 20 ms
+#: default setpoint timeout is what test_bridge_safety.py checks
+LOADED_BOX = ["--setpoint-timeout", "0.1"]
+
+
+@pytest.fixture(scope="module")
+def cup_plan_file(tmp_path_factory):
+    """Left picks the cup, carries it 12 cm, places it; right makes a small pan move."""
+    from cup_plan import build_cup_plan
+
+    path = tmp_path_factory.mktemp("bridge-plan") / "plan.json"
+    build_cup_plan(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def cup_handover_plan_file(tmp_path_factory):
+    """The whole sequence: pick, handover, regrasp, place on the task's target (23 s)."""
+    from cup_plan import build_cup_handover_plan
+
+    path = tmp_path_factory.mktemp("bridge-plan") / "handover.json"
+    build_cup_handover_plan(path)
+    return path
+
+
+def run_executor(plan_path, bridges, tmp_path, timeout=120, stale_ms=200):
+    """stale_ms: the executor's state-age limit, raised from 50 ms for a loaded test box."""
+    summ = tmp_path / f"summary-{bridges[0].arm}.json"
+    cmd = EXEC + [str(plan_path), "--no-rrd", "--quiet", "--summary", str(summ)]
+    cmd += ["--stale-ms", str(stale_ms)]
+    for b in bridges:
+        cmd += ["--connect", b.endpoint]
+    p = subprocess.run(
+        cmd,
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        preexec_fn=raise_priority,
+    )
+    m = json.loads(summ.read_text()) if summ.exists() else {}
+    return p, m
