@@ -3,8 +3,8 @@
 python -m executor.bridge ur --arm left --robot-ip IP [--listen ENDPOINT]
     [--gripper robotiq|none] [--dry-run] [--lookahead 0.1] [--gain 300]
 
-Exit codes: 0 stopped (Ctrl-C / SIGTERM), 2 bad arguments, 3 cannot connect (robot, RTDE,
-remote control, gripper, Zenoh endpoint).
+Exit codes: 0 stopped (Ctrl-C / SIGTERM), 1 the robot connection failed while serving,
+2 bad arguments, 3 cannot connect (robot, RTDE, remote control, gripper, Zenoh endpoint).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import sys
 import threading
 import time
 
-EXIT_OK, EXIT_USAGE, EXIT_CONNECT = 0, 2, 3
+EXIT_OK, EXIT_LOST, EXIT_USAGE, EXIT_CONNECT = 0, 1, 2, 3
 BACKLOG = 25  #: setpoints applied in order after a hiccup (50 ms, as the twin), then skipped
 
 
@@ -192,9 +192,12 @@ def run_ur(args) -> int:
         f"prefix {args.prefix} (connected in {time.monotonic() - t0:.2f} s)",
         flush=True,
     )
-    clock = None
+    clock, rc = None, EXIT_OK
     try:
         clock = serve(server, diag, stop)
+    except RuntimeError as e:  # ur_rtde lost the robot mid-run
+        _err(f"robot {args.robot_ip}: {str(e).strip().splitlines()[0] if str(e) else e}")
+        rc = EXIT_LOST
     finally:
         server.close()
         diag.undeclare()
@@ -210,7 +213,7 @@ def run_ur(args) -> int:
             file=sys.stderr,
             flush=True,
         )
-    return EXIT_OK
+    return rc
 
 
 def main(argv=None) -> int:

@@ -9,7 +9,10 @@ same sessions as the twin):
 - clamping: a servoJ target never moves farther per period than the joint speed limit
   (`vmax * period`, what the controller can follow); a setpoint that had to be clamped
   latches the CLAMPED bit (bit 11) and is counted;
-- one servoJ every period while tracking: the newest setpoint, else the last target again.
+- one servoJ every period while tracking: the period's setpoint (a backlog after a network
+  hiccup is applied in order and drained, as on the twin), else the last target again;
+- the executor's token loss is judged after END_GRACE_S, so that its END setpoint, which
+  Zenoh may deliver after the token's removal, ends the run cleanly.
 
 `serve()` is the 500 Hz loop: initPeriod, read the robot, apply, publish, waitPeriod on a
 drift-free schedule (see `PeriodClock`).

@@ -169,6 +169,7 @@ class UrArm(_Receiving):
         self.p = params
         self.streaming = False  #: servoJ called since the last servoStop
         self.servo_failures = 0  #: servoJ calls that returned False
+        self.driver_error = ""  #: a servoJ was refused: reported as a robot stop
         self.dry_run = False
 
     # --- pacing -----------------------------------------------------------------------------
@@ -183,6 +184,8 @@ class UrArm(_Receiving):
         t, q, qd, stopped = self._read_robot()
         if self.robot_mode != ROBOT_MODE_RUNNING and not stopped:
             stopped, self.stop_reason = True, f"robot mode {self.robot_mode} (not running)"
+        if self.driver_error and not stopped:
+            stopped, self.stop_reason = True, self.driver_error
         width, flags = self.grip_dev.status()
         return Reading(t, q, qd, width, flags, robot_stop=stopped)
 
@@ -190,8 +193,9 @@ class UrArm(_Receiving):
         p = self.p
         ok = self.ctl.servoJ([float(x) for x in q], 0.5, 0.5, p.period, p.lookahead, p.gain)
         self.streaming = True
-        if ok is False:
+        if ok is False:  # the control script is not running (stopped on the pendant, ...)
             self.servo_failures += 1
+            self.driver_error = "servoJ refused: the ur_rtde control script is not running"
 
     def hold(self) -> None:
         self.ctl.servoStop(self.p.stop_decel)
@@ -205,6 +209,7 @@ class UrArm(_Receiving):
         protective stop ended it."""
         if not self.ctl.isProgramRunning():
             self.ctl.reuploadScript()
+        self.driver_error = ""
 
     def close(self) -> None:
         for f in (lambda: self.ctl.servoStop(self.p.stop_decel), self.ctl.stopScript):

@@ -179,3 +179,37 @@ def test_precheck_of_a_host_that_never_answers_times_out_in_about_a_second():
         for s in fillers:
             s.close()
         srv.close()
+
+
+def test_a_refused_servoj_is_a_robot_stop(rtde_call_log):  # noqa: F811
+    """The program stopped on the pendant: servoJ returns False -> FAULT, no more servoJ."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    session = open_session(listen=[ep])
+    arm = UrArm("fake-ur", ServoParams(), NoGripper(), rtde=fake_rtde)
+    lim = P.ur12e_limits()
+    info = P.Info("left", "fake", ["j"] * 6, lim, "realtime")
+    server = BridgeArmServer(session, "left", arm, lim, info, setpoint_timeout=0.5)
+    stop = threading.Event()
+    loop = threading.Thread(target=serve, args=(server, None, stop), daemon=True)
+    loop.start()
+    c = RawClient([ep])
+    try:
+        c.declare_executor()
+        s0 = c.state("left")
+        q, seq, _ = stream(c, "left", 9, s0.q, s0.t, 30)
+        arm.ctl.stopScript()  # what the pendant's stop button does to the control script
+        stream(c, "left", 9, q, s0.t, 30, seq0=seq + 1)
+        assert c.wait(lambda: c.states["left"].mode == P.Mode.FAULT, 5.0), c.states["left"]
+        assert c.state("left").faults & P.Fault.ROBOT_STOP
+    finally:
+        stop.set()
+        loop.join(5)
+        c.close()
+        server.close()
+        arm.close()
+        session.close()
+    names = rtde_call_log.names()
+    i_stop = names.index("stopScript")
+    after = names[i_stop:]
+    assert after.count("servoJ") == 1 and after.index("servoJ") < after.index("servoStop")
+    assert "control script is not running" in server.holds[-1][1]
