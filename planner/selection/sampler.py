@@ -38,7 +38,7 @@ class SamplerConfig:
     seed: int = 0
     weights: EnergyWeights = field(default_factory=EnergyWeights)
     params: EnergyParams = field(default_factory=EnergyParams)
-    max_step: float = 0.1  #: cap on one guidance step's norm (x space, per pose)
+    max_step: float = 0.25  #: cap on one guidance step's norm (x space, per pose)
     min_confidence: float = 0.1  #: ranking keeps tuples whose PK and PL confidence reach this
 
     def __post_init__(self):
