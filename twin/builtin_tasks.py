@@ -218,17 +218,16 @@ def main() -> None:
             _box("bin_wall_right", (bx + 0.135, by, 0.045), (0.005, 0.12, 0.045)),
         ]
     )
-    sx, sy = 0.35, 0.72
+    # a cluttered shelf board with a back panel: open above and at the front, so the
+    # receiving arm can place from above between the clutter
+    sx, sy = 0.38, 0.68
     shelf_geoms = "\n".join(
         [
-            _box("shelf_base", (sx, sy, 0.075), (0.22, 0.10, 0.075)),
-            _box("shelf_back", (sx, sy + 0.11, 0.225), (0.22, 0.01, 0.225)),
-            _box("shelf_side_l", (sx - 0.23, sy, 0.225), (0.01, 0.10, 0.225)),
-            _box("shelf_side_r", (sx + 0.23, sy, 0.225), (0.01, 0.10, 0.225)),
-            _box("shelf_roof", (sx, sy, 0.44), (0.24, 0.11, 0.01)),
-            _box("clutter_box_l", (sx - 0.15, sy + 0.02, 0.2), (0.04, 0.05, 0.05)),
+            _box("shelf_base", (sx, sy, 0.075), (0.2, 0.10, 0.075)),
+            _box("shelf_back", (sx, sy + 0.11, 0.2), (0.2, 0.01, 0.2)),
+            _box("clutter_box_l", (sx - 0.14, sy + 0.02, 0.2), (0.04, 0.05, 0.05)),
             '    <geom name="clutter_can_r" class="fixture" type="cylinder" '
-            f'pos="{_fmt((sx + 0.15, sy + 0.01, 0.21))}" size="0.035 0.06" rgba="0.5 0.6 0.5 1"/>',
+            f'pos="{_fmt((sx + 0.14, sy + 0.01, 0.21))}" size="0.035 0.06" rgba="0.5 0.6 0.5 1"/>',
             _box("clutter_box_back", (sx, sy + 0.075, 0.18), (0.06, 0.02, 0.03)),
         ]
     )

@@ -19,21 +19,18 @@
     <geom name="bin_wall_back" class="fixture" type="box" pos="-0.35 0.665 0.045" size="0.13 0.005 0.045"/>
     <geom name="bin_wall_left" class="fixture" type="box" pos="-0.485 0.55 0.045" size="0.005 0.12 0.045"/>
     <geom name="bin_wall_right" class="fixture" type="box" pos="-0.215 0.55 0.045" size="0.005 0.12 0.045"/>
-    <geom name="shelf_base" class="fixture" type="box" pos="0.35 0.72 0.075" size="0.22 0.1 0.075"/>
-    <geom name="shelf_back" class="fixture" type="box" pos="0.35 0.83 0.225" size="0.22 0.01 0.225"/>
-    <geom name="shelf_side_l" class="fixture" type="box" pos="0.12 0.72 0.225" size="0.01 0.1 0.225"/>
-    <geom name="shelf_side_r" class="fixture" type="box" pos="0.58 0.72 0.225" size="0.01 0.1 0.225"/>
-    <geom name="shelf_roof" class="fixture" type="box" pos="0.35 0.72 0.44" size="0.24 0.11 0.01"/>
-    <geom name="clutter_box_l" class="fixture" type="box" pos="0.2 0.74 0.2" size="0.04 0.05 0.05"/>
-    <geom name="clutter_can_r" class="fixture" type="cylinder" pos="0.5 0.73 0.21" size="0.035 0.06" rgba="0.5 0.6 0.5 1"/>
-    <geom name="clutter_box_back" class="fixture" type="box" pos="0.35 0.795 0.18" size="0.06 0.02 0.03"/>
+    <geom name="shelf_base" class="fixture" type="box" pos="0.38 0.68 0.075" size="0.2 0.1 0.075"/>
+    <geom name="shelf_back" class="fixture" type="box" pos="0.38 0.79 0.2" size="0.2 0.01 0.2"/>
+    <geom name="clutter_box_l" class="fixture" type="box" pos="0.24 0.7 0.2" size="0.04 0.05 0.05"/>
+    <geom name="clutter_can_r" class="fixture" type="cylinder" pos="0.52 0.69 0.21" size="0.035 0.06" rgba="0.5 0.6 0.5 1"/>
+    <geom name="clutter_box_back" class="fixture" type="box" pos="0.38 0.755 0.18" size="0.06 0.02 0.03"/>
     <body name="object" pos="-0.35 0.513578 0.0349891" quat="0.707053 0.707161 0 0">
       <freejoint/>
       <geom type="box" pos="0 0 0.0135821" quat="1 0 0 0" size="0.065 0.025 0.015" name="part0" class="object" rgba="0.2 0.55 0.9 1"/>
       <geom type="box" pos="-0.045 0 -0.0189179" quat="1 0 0 0" size="0.02 0.025 0.0175" name="part1" class="object" rgba="0.2 0.55 0.9 1"/>
       <geom type="box" pos="0.045 0 -0.0189179" quat="1 0 0 0" size="0.02 0.025 0.0175" name="part2" class="object" rgba="0.2 0.55 0.9 1"/>
     </body>
-    <body name="target" mocap="true" pos="0.35 0.69 0.186918" quat="0.996195 0 0 0.0871557">
+    <body name="target" mocap="true" pos="0.38 0.65 0.186918" quat="0.996195 0 0 0.0871557">
       <geom type="box" pos="0 0 0.0135821" quat="1 0 0 0" size="0.065 0.025 0.015" contype="0" conaffinity="0" group="2" rgba="0.2 0.55 0.9 0.35"/>
       <geom type="box" pos="-0.045 0 -0.0189179" quat="1 0 0 0" size="0.02 0.025 0.0175" contype="0" conaffinity="0" group="2" rgba="0.2 0.55 0.9 0.35"/>
       <geom type="box" pos="0.045 0 -0.0189179" quat="1 0 0 0" size="0.02 0.025 0.0175" contype="0" conaffinity="0" group="2" rgba="0.2 0.55 0.9 0.35"/>

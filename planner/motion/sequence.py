@@ -283,7 +283,10 @@ class SequencePlanner:
         T_prerg = _offset(key.rg, back=c.pregrasp_offset)
         T_ho_retreat = _offset(key.ho, back=c.retreat_offset)
         T_place = _offset(key.pl, up=c.place_clearance)
-        T_prepl = _offset(key.pl, up=c.pregrasp_offset)
+        if key.pl[2, 2] < -0.5:  # from above: come down onto the support
+            T_prepl = _offset(key.pl, up=c.pregrasp_offset)
+        else:  # from the side (a shelf): slide in along the approach, just above the support
+            T_prepl = _offset(key.pl, back=c.pregrasp_offset, up=c.place_clearance)
         keys: dict[str, dict[str, np.ndarray]] = {}
         # open each gripper just enough for its grasp (clear of neighbours in a bin or shelf)
         T_init, T_target = (

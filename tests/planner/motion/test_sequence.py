@@ -23,7 +23,7 @@ def _tuple(task):
     return KeyPoses(**{k: np.array(v) for k, v in d["key_poses"].items()})
 
 
-@pytest.fixture(scope="module", params=["cup", "t_brick"])
+@pytest.fixture(scope="module", params=["cup", "t_brick", "bridge_brick"])
 def planned(request, tmp_path_factory):
     task = request.param
     scene = build_scene(task)

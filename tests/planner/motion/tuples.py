@@ -77,7 +77,11 @@ def search_tuple(scene: Scene, seed: int = 0, tries: int = 400) -> KeyPoses:
         return _feasible(scene, ch, arm, T, home, c) and _feasible(scene, ch, arm, up(T), home, c)
 
     pk = [g for g in G if (T0 @ g)[2, 2] < -0.5 and ok(H, T0 @ g, lambda T: _offset(T, back=0.1))]
-    pl = [g for g in G if (T1 @ g)[2, 2] < 0.2 and ok(R, T1 @ g, lambda T: _offset(T, up=0.1))]
+
+    def pre_place(T):
+        return _offset(T, up=0.1) if T[2, 2] < -0.5 else _offset(T, back=0.1, up=0.004)
+
+    pl = [g for g in G if (T1 @ g)[2, 2] < 0.2 and ok(R, T1 @ g, pre_place)]
     assert pk and pl, (len(pk), len(pl))
     d = scene.cell.handover_direction
     for _ in range(tries):
