@@ -24,8 +24,14 @@ class LossTerms(NamedTuple):
     bce: torch.Tensor
 
 
-def subnet_loss(cs, valid_logit, reach_logit, theta_t, T_t, ok, reach, w_fk: float = 1.0):
-    """cs (B, 8, 6, 2), logits (B, 8) / (B,), targets theta_t (B, 8, 6), T_t (B, 8, 4, 4)."""
+def subnet_loss(
+    cs, valid_logit, reach_logit, theta_t, T_t, ok, reach, w_fk: float = 1.0, angle: str = "l1"
+):
+    """cs (B, 8, 6, 2), logits (B, 8) / (B,), targets theta_t (B, 8, 6), T_t (B, 8, 4, 4).
+
+    angle "l1": 20 * chord distance (robust: hard, ill-posed targets do not dominate);
+    "l2": 1000 * squared chord distance.
+    """
     norm = torch.linalg.vector_norm(cs, dim=-1, keepdim=True)
     u = cs / norm.clamp_min(1e-6)
     ut = torch.stack([torch.cos(theta_t), torch.sin(theta_t)], dim=-1)
@@ -33,8 +39,9 @@ def subnet_loss(cs, valid_logit, reach_logit, theta_t, T_t, ok, reach, w_fk: flo
     wj = torch.ones_like(theta_t)
     fade = (torch.sin(theta_t[..., 4]).abs() / WRIST_FADE).clamp(max=1.0)
     wj = torch.stack([wj[..., 0], wj[..., 1], wj[..., 2], fade, wj[..., 4], fade], dim=-1)
-    angle = ((u - ut).square().sum(-1) * wj).sum(-1)  # (B, 8)
-    angle = (w * angle).mean()
+    chord2 = (u - ut).square().sum(-1)
+    per = torch.sqrt(chord2 + 1e-12) if angle == "l1" else chord2
+    angle_term = (w * (per * wj).sum(-1)).mean()
     theta = torch.atan2(cs[..., 1], cs[..., 0])
     dp, dr = pose_errors(fk_dh_torch(theta), T_t)
     fk = (w * (dp / 0.01 + dr / 0.02)).mean()
@@ -42,5 +49,5 @@ def subnet_loss(cs, valid_logit, reach_logit, theta_t, T_t, ok, reach, w_fk: flo
         F.binary_cross_entropy_with_logits(reach_logit, reach.float())
     )
     reg = (norm - 1).square().mean()
-    total = 1000.0 * angle + w_fk * fk + 0.1 * bce + 0.1 * reg
-    return LossTerms(total, angle, fk, bce)
+    total = (20.0 if angle == "l1" else 1000.0) * angle_term + w_fk * fk + 0.1 * bce + 0.1 * reg
+    return LossTerms(total, angle_term, fk, bce)

@@ -71,14 +71,15 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--batch", type=int, default=1024)
-    ap.add_argument("--unreach-frac", type=float, default=0.25)
+    ap.add_argument("--unreach-frac", type=float, default=0.2)
     ap.add_argument("--unreach-pool", type=int, default=40000)
     ap.add_argument("--reach-pool", type=int, default=150000)
     ap.add_argument("--refresh", type=int, default=256, help="reachable samples renewed per step")
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--width", type=int, default=512)
-    ap.add_argument("--depth", type=int, default=3, help="backbone hidden layers")
-    ap.add_argument("--sub-width", type=int, default=256)
+    ap.add_argument("--depth", type=int, default=4, help="backbone hidden layers")
+    ap.add_argument("--angle-loss", choices=["l1", "l2"], default="l1")
+    ap.add_argument("--sub-width", type=int, default=128)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", type=Path, default=DEFAULT_CHECKPOINT)
     args = ap.parse_args(argv)
@@ -121,7 +122,7 @@ def main(argv=None) -> int:
             )
         T, q_cur, theta, T_t, ok, rch = make_batch(rng, reach, n_r, unreach, n_u)
         cs, vl, rl = net(pose9d(T), q_cur)
-        terms = subnet_loss(cs, vl, rl, theta, T_t, ok, rch)
+        terms = subnet_loss(cs, vl, rl, theta, T_t, ok, rch, angle=args.angle_loss)
         opt.zero_grad(set_to_none=True)
         terms.total.backward()
         torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
@@ -157,6 +158,7 @@ def main(argv=None) -> int:
         "wall_s": wall,
         "threads": args.threads,
         "lr": args.lr,
+        "angle_loss": args.angle_loss,
         "config": net.cfg.to_dict(),
         "command": " ".join(["python -m planner.kinematics.train"] + sys.argv[1:]),
         "machine": f"{platform.machine()} {platform.processor() or platform.platform()}",

@@ -36,7 +36,7 @@ def test_checkpoint_is_small_and_documents_itself(ik):
 def test_checkpoint_floor_oracle_succ_on_fixed_reachable_poses(ik):
     q, T = _reachable(100, 200)
     m = oracle_metrics(ik, T, np.zeros((200, 6)))
-    assert m["succ_10mm_pct"] >= 80.0, m  # issue example: 90; see docs/models/subnetik.md
+    assert m["succ_10mm_pct"] >= 90.0, m
     r = oracle_metrics(ik, T, np.zeros((200, 6)), refine_steps=3)
     assert r["succ_10mm_pct"] >= m["succ_10mm_pct"] and r["orient_err_deg"] < m["orient_err_deg"]
 
