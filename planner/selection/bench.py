@@ -31,6 +31,12 @@ def _write(stem: Path, payload: dict, md: str) -> None:
         tmp.replace(p)
 
 
+def _finite_mean(v) -> float:
+    v = np.asarray(v, float)
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if len(v) else float("nan")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m planner.selection.bench")
     ap.add_argument("--tasks", nargs="+", default=list(BUILTIN_TASKS))
@@ -97,7 +103,8 @@ def main(argv=None) -> int:
                 "smooth_cost": float(np.nanmean([r["smooth_mean"] for r in rs]))
                 if mode != "reorientbot"
                 else float("nan"),
-                "smooth_cost_chosen": float(np.nanmean([r["smooth_chosen"] for r in rs])),
+                "smooth_cost_chosen": _finite_mean([r["smooth_chosen"] for r in rs]),
+                "found": int(sum(np.isfinite(r["smooth_chosen"]) for r in rs)),
                 "cf": float(np.mean([r["cf"] for r in rs])),
                 "runs": len(rs),
             }
@@ -123,16 +130,33 @@ def main(argv=None) -> int:
         f"N = {args.pairs}, torch threads {args.threads}. Time: median wall time of one "
         "selection (sampling + exact filter + ranking). Smooth: mean wrapped-L1 smoothness cost "
         "[rad] of the final candidates (chosen tuple in brackets). CF: mean collision-free "
-        "tuples (ReorientBot: among its 1000 best-scored of 10^6 combinations).",
+        "tuples. ReorientBot: CF among its 1000 best-scored of 10^6 combinations; its smooth is "
+        "the chosen combination's total L1 joint displacement; it ignores dual-arm collisions "
+        "and the held object, as in the paper.",
         "",
-        "| mode | time [s] | sampling [s] | smooth [rad] | CF |",
-        "|---|---|---|---|---|",
+        "| mode | time [s] | sampling [s] | smooth [rad] | CF | runs with a tuple |",
+        "|---|---|---|---|---|---|",
     ]
     for r in rows:
         md.append(
             f"| {r['name']} | {r['time_s']:.2f} | {r['sample_s']:.2f} | "
-            f"{r['smooth_cost']:.2f} ({r['smooth_cost_chosen']:.2f}) | {r['cf']:.1f} |"
+            f"{r['smooth_cost']:.2f} ({r['smooth_cost_chosen']:.2f}) | {r['cf']:.1f} | "
+            f"{r['found']}/{r['runs']} |"
         )
+    md += [
+        "",
+        "Per task (mean over seeds):",
+        "",
+        "| task | mode | smooth [rad] | CF |",
+        "|---|---|---|---|",
+    ]
+    for task in args.tasks:
+        for mode, rs in per.items():
+            rt = [r for r in rs if r["task"] == task]
+            if rt:
+                key = "smooth_chosen" if mode == "reorientbot" else "smooth_mean"
+                sm = _finite_mean([r[key] for r in rt])
+                md.append(f"| {task} | {mode} | {sm:.2f} | {np.mean([r['cf'] for r in rt]):.1f} |")
     _write(Path(args.out), payload, "\n".join(md) + "\n")
     print(f"wrote {args.out}.json / .md")
     return 0
