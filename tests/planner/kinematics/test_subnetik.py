@@ -162,3 +162,14 @@ def test_bad_input_raises_value_error(ik, T, q_cur, match):
 def test_missing_checkpoint_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="make train-ik"):
         SubnetIK.load(tmp_path / "nope.pt")
+
+
+def test_grasp_offset_is_applied_before_the_network(ik):
+    q, T = _reachable(107, 50)
+    Tfg = np.eye(4)
+    Tfg[:3, 3] = [0.0, 0.01, 0.18]
+    mounted = SubnetIK.load(T_flange_grasp=Tfg)
+    with torch.no_grad():
+        a = ik.solve(torch.as_tensor(T).float(), torch.zeros(50, 6)).q
+        b = mounted.solve(torch.as_tensor(T @ Tfg).float(), torch.zeros(50, 6)).q
+    assert torch.allclose(a, b, atol=1e-4)
