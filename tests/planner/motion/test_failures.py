@@ -1,7 +1,6 @@
 """Failure paths of motion generation: near-singular paths, OMPL failures at the CLI."""
 
 import numpy as np
-import pytest
 
 import planner.__main__ as cli
 from planner.kinematics import AnalyticIK, fk_np
@@ -43,15 +42,37 @@ def test_cartesian_path_through_a_near_singular_configuration():
 
 
 def test_motion_failure_exits_3_and_writes_nothing(tmp_path, monkeypatch, capsys):
+    """A selection that succeeds (fixed feasible tuple) followed by a motion failure."""
+    import json
+    from pathlib import Path
+
+    from planner.selection import Selection, Selector
+
+    kp = json.loads((Path(__file__).parent / "data" / "cup_tuple.json").read_text())["key_poses"]
+
+    def fake_select(self, cfg, log=None):
+        return Selection(
+            task="cup",
+            mode=cfg.mode,
+            seed=cfg.seed,
+            settings={},
+            feasible=True,
+            key_poses=kp,
+            confidence={"pk": 0.9, "pl": 0.9},
+            energies={"smooth": 5.0, "regrasp": 0.0},
+            cf=1,
+            n=cfg.pairs,
+            timings={"total_s": 0.1, "sample_s": 0.1, "filter_s": 0.0, "context_s": 0.0},
+        )
+
     def fail(self, key):
         raise MotionError("segment 'left lift -> handover': OMPL RRTConnect found no path in 2.0 s")
 
+    monkeypatch.setattr(Selector, "select", fake_select)
     monkeypatch.setattr(SequencePlanner, "plan", fail)
     out = tmp_path / "plan.json"
-    rc = cli.main(["plan", "cup", "--pairs", "24", "--k", "1", "--mcmc", "1", "-o", str(out)])
+    rc = cli.main(["plan", "cup", "--pairs", "8", "-o", str(out)])
     err = capsys.readouterr().err
-    if rc == cli.EXIT_INFEASIBLE:
-        pytest.skip("no feasible tuple in this tiny batch; the motion path was not reached")
     assert rc == cli.EXIT_MOTION
     assert "left lift -> handover" in err and "no path" in err
     assert not out.exists() and not out.with_suffix(".npz").exists()
