@@ -17,7 +17,7 @@ from .representation import D
 @dataclass(frozen=True)
 class NetConfig:
     n_points: int = 256  #: points the encoder sees
-    n_keys: int = 128  #: points the noise predictor attends to (first n_keys of the cloud)
+    n_keys: int = 256  #: points the noise predictor attends to (first n_keys of the cloud)
     width: int = 128  #: token width of the noise predictor
     heads: int = 4
     blocks: int = 2

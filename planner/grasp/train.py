@@ -1,6 +1,6 @@
 """`make train-grasp`: generate the data set, train the diffusion prior, then the discriminator.
 
-    python -m planner.grasp.train [--gen-iters 6000] [--disc-iters 4000] [--seed 0]
+    python -m planner.grasp.train [--gen-iters 9000] [--disc-iters 5000] [--seed 0]
 
 The discriminator is trained on geometric positives, antipodal negatives, perturbed
 positives (hard negatives) and the trained generator's own samples labelled by the
@@ -195,8 +195,8 @@ def parse(argv=None) -> argparse.Namespace:
     ap.add_argument("--n-test", type=int, default=DataConfig.n_test)
     ap.add_argument("--steps", type=int, default=10, help="diffusion steps T")
     ap.add_argument("--n-keys", type=int, default=NetConfig.n_keys, help="attended points")
-    ap.add_argument("--gen-iters", type=int, default=6000)
-    ap.add_argument("--disc-iters", type=int, default=3000)
+    ap.add_argument("--gen-iters", type=int, default=9000)
+    ap.add_argument("--disc-iters", type=int, default=5000)
     ap.add_argument("--objects-per-batch", type=int, default=16)
     ap.add_argument("--grasps-per-object", type=int, default=32)
     ap.add_argument("--disc-grasps", type=int, default=32)
@@ -206,7 +206,7 @@ def parse(argv=None) -> argparse.Namespace:
     ap.add_argument(
         "--tcp-offset", type=float, default=gripper_geometry().tcp_z, help="[m] see representation"
     )
-    ap.add_argument("--noise-scale", type=float, default=1.0, help="default sampling noise")
+    ap.add_argument("--noise-scale", type=float, default=0.5, help="default sampling noise")
     ap.add_argument("--workers", type=int, default=2, help="data generation processes")
     ap.add_argument("--log-every", type=int, default=200)
     ap.add_argument("--out", type=Path, default=CHECKPOINTS)
@@ -245,7 +245,11 @@ def main(argv=None) -> None:
     wall = time.time() - t0
     meta = {
         "command": "python -m planner.grasp.train "
-        + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if k != "out"),
+        + " ".join(
+            f"--{k.replace('_', '-')} {v}"
+            for k, v in vars(args).items()
+            if k not in ("out", "prior", "disc_init") and v is not None
+        ),
         "seed": args.seed,
         "data": dcfg.__dict__,
         "families": FAMILIES,
