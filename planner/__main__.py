@@ -31,6 +31,12 @@ def _add_selection_args(p: argparse.ArgumentParser) -> None:
         "--threads", type=int, default=1, help="torch threads (1: fastest on 2 shared cores)"
     )
     p.add_argument("--rrd", default=None, help="write a Rerun recording of the selection")
+    p.add_argument(
+        "--attempts",
+        type=int,
+        default=4,
+        help="retry with the next seeds when no tuple is feasible (or cannot be planned)",
+    )
 
 
 def _select(args):
@@ -47,7 +53,8 @@ def _select(args):
         f"seed {cfg.seed}",
         flush=True,
     )
-    selector = Selector(args.task)
+    selector = getattr(args, "_selector", None) or Selector(args.task)
+    args._selector = selector
     trace = SelectionTrace()
     sel = selector.select(cfg, log=trace)
     if args.rrd:
@@ -76,8 +83,19 @@ def _select(args):
     return selector, sel, trace
 
 
+def _select_attempts(args):
+    """Selection, retried with the next seeds (--attempts) until a tuple is feasible."""
+    first = args.seed
+    for i in range(max(1, args.attempts)):
+        args.seed = first + i
+        selector, sel, trace = _select(args)
+        if sel.feasible or i + 1 == args.attempts:
+            return selector, sel, trace
+        print(f"[select] no feasible tuple with seed {args.seed}; trying seed {args.seed + 1}")
+
+
 def cmd_select(args) -> int:
-    _, sel, _ = _select(args)
+    _, sel, _ = _select_attempts(args)
     if args.out:
         print(f"wrote {sel.save(args.out)}")
     return 0 if sel.feasible else EXIT_INFEASIBLE
@@ -90,23 +108,32 @@ def cmd_plan(args) -> int:
     from planner.motion.sequence import KeyPoses
     from planner.plan import write_plan
 
-    selector, sel, trace = _select(args)
-    if not sel.feasible:
-        return EXIT_INFEASIBLE
-    scene = selector.ctx.scene
-    sp = SequencePlanner(scene, selector.ctx.perception.P_object)
+    errors, first_seed, res = [], args.seed, None
     t0 = time.perf_counter()
-    errors = []
-    for i, kp in enumerate([sel.key_poses, *sel.alternatives]):
-        key = KeyPoses(**{k: np.array(v) for k, v in kp.items()})
-        try:
-            res = sp.plan(key)
-        except MotionError as e:
-            errors.append(str(e))
-            print(f"[plan] tuple {i}: {e}", file=sys.stderr)
+    for attempt in range(max(1, args.attempts)):
+        args.seed = first_seed + attempt
+        selector, sel, trace = _select(args)
+        if not sel.feasible:
+            if attempt + 1 < args.attempts:
+                print(f"[select] no feasible tuple with seed {args.seed}; trying the next seed")
             continue
-        break
-    else:
+        scene = selector.ctx.scene
+        sp = SequencePlanner(scene, selector.ctx.perception.P_object)
+        t0 = time.perf_counter()
+        for i, kp in enumerate([sel.key_poses, *sel.alternatives]):
+            key = KeyPoses(**{k: np.array(v) for k, v in kp.items()})
+            try:
+                res = sp.plan(key)
+            except MotionError as e:
+                errors.append(str(e))
+                print(f"[plan] seed {args.seed} tuple {i}: {e}", file=sys.stderr)
+                continue
+            break
+        if res is not None:
+            break
+    if res is None:
+        if not errors:
+            return EXIT_INFEASIBLE
         print(
             f"error: motion generation failed for all {len(errors)} ranked tuples; first: "
             f"{errors[0]}",

@@ -30,7 +30,11 @@ def test_same_seed_same_selection(cup):
 def test_every_mode_runs_and_reports(cup, mode):
     s = cup.select(SamplerConfig(mode=mode, seed=0, **SMALL))
     assert s.mode == mode and s.n == SMALL["pairs"]
-    assert sum(s.lost.values()) + s.cf == s.n
+    from planner.selection.filter import STAGES
+
+    assert sum(s.lost[k] for k in STAGES) + s.cf == s.n  # CF: collision-free tuples
+    later = s.lost["pk_grasp"] + s.lost["pl_grasp"] + s.lost["low_confidence"]
+    assert later <= s.cf and s.feasible == (later < s.cf)
     assert set(s.timings) >= {"sample_s", "filter_s", "total_s"}
     if s.feasible:
         assert set(s.key_poses) == {"pk", "ho", "rg", "pl"}
