@@ -98,8 +98,9 @@ def main(argv=None) -> int:
         "`make motion-bench`: tuple from `full` selection (first seed that plans); "
         f"median of {args.repeats} motion generations (goal <= 2 s).",
         "",
-        "| task | motion [s] | Traj delta [rad] | Traj len [m] | Dur [s] | plan [s] | verified |",
-        "|---|---|---|---|---|---|---|",
+        "| task | motion [s] | Traj delta [rad] | Traj len [m] | Dur [s] | plan [s] | verified "
+        "| tuple |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         if "error" in r:
@@ -108,7 +109,7 @@ def main(argv=None) -> int:
             md.append(
                 f"| {r['name']} | {r['motion_time_s']:.2f} | {r['traj_delta_rad']:.2f} | "
                 f"{r['traj_len_m']:.2f} | {r['dur_s']:.2f} | {r['plan_duration_s']:.1f} | "
-                f"{'yes' if r['collision_free'] and r['limits_ok'] else 'NO'} |"
+                f"{'yes' if r['collision_free'] and r['limits_ok'] else 'NO'} | {r['tuple']} |"
             )
     stem = Path(args.out)
     stem.parent.mkdir(parents=True, exist_ok=True)
