@@ -1,7 +1,7 @@
 """Joint servo emulation: what the UR controller does to a position setpoint at 500 Hz.
 
-A setpoint reachable within one period at the velocity limit is applied directly (with its
-velocity feed-forward), as servoJ does for a streamed trajectory. A farther setpoint (a
+A setpoint reachable within a few periods (3) at the velocity limit is applied directly (with
+its velocity feed-forward), as servoJ does for a streamed trajectory, late packets included. A farther setpoint (a
 step) is approached on a velocity- and acceleration-limited profile that stops at the
 target, so the joint never exceeds its velocity limit.
 """
@@ -14,12 +14,15 @@ import numpy as np
 class JointServo:
     """Per-arm reference generator. Shapes (6,); units rad, rad/s, rad/s^2, s."""
 
-    def __init__(self, q0: np.ndarray, vmax: np.ndarray, amax: np.ndarray, dt: float):
+    def __init__(
+        self, q0: np.ndarray, vmax: np.ndarray, amax: np.ndarray, dt: float, direct_periods=3
+    ):
         self.q_ref = np.array(q0, dtype=float)
         self.qd_ref = np.zeros_like(self.q_ref)
         self.q_cmd = self.q_ref.copy()
         self.qd_cmd = np.zeros_like(self.q_ref)
         self.vmax, self.amax, self.dt = np.asarray(vmax), np.asarray(amax), dt
+        self.direct_periods = direct_periods
 
     def reset(self, q: np.ndarray) -> None:
         self.q_ref[:] = q
@@ -34,7 +37,9 @@ class JointServo:
     def update(self) -> tuple[np.ndarray, np.ndarray]:
         """Advance one period; returns the (q_ref, qd_ref) to apply."""
         e = self.q_cmd - self.q_ref
-        direct = np.abs(e) <= self.vmax * self.dt
+        # a streamed setpoint that arrives a period or two late (network jitter) is still
+        # followed directly; only a real jump goes through the limited profile
+        direct = np.abs(e) <= self.vmax * self.dt * self.direct_periods
         # limited profile: the fastest velocity from which we can still stop at the target
         v_stop = np.sign(e) * np.minimum(self.vmax, np.sqrt(2 * self.amax * np.abs(e)))
         dv = np.clip(v_stop - self.qd_ref, -self.amax * self.dt, self.amax * self.dt)
