@@ -1,9 +1,9 @@
 """Joint servo emulation: what the UR controller does to a position setpoint at 500 Hz.
 
 A setpoint reachable within a few periods (3) at the velocity limit is applied directly (with
-its velocity feed-forward), as servoJ does for a streamed trajectory, late packets included. A farther setpoint (a
-step) is approached on a velocity- and acceleration-limited profile that stops at the
-target, so the joint never exceeds its velocity limit.
+its velocity feed-forward), as servoJ does for a streamed trajectory, late packets included.
+A farther setpoint (a step) is approached on a velocity- and acceleration-limited profile
+that stops at the target, so the joint never exceeds its velocity limit.
 """
 
 from __future__ import annotations
