@@ -41,7 +41,9 @@ sim: $(STAMP) ## plan and execute TASK (cup, t_brick, bridge_brick or a path); F
 
 review: $(STAMP) ## open the latest run's recording in the Rerun viewer
 	@run=$$(ls -1dt runs/*/ 2>/dev/null | head -1); test -n "$$run" || { echo "no runs/ yet: make sim first"; exit 2; }; \
-	$(VENV)/bin/rerun $$run/recording.rrd
+	if [ -n "$$DISPLAY$$WAYLAND_DISPLAY" ]; then $(VENV)/bin/rerun $$run/recording.rrd; \
+	else echo "no display: serving $$run/recording.rrd to a browser (http://localhost:9090)"; \
+	$(VENV)/bin/rerun --web-viewer $$run/recording.rrd; fi
 
 snapshots: $(STAMP) ## render docs/snapshots/<task>.png for the built-in tasks
 	for t in cup t_brick bridge_brick; do $(PY) -m twin snapshot $$t -o docs/snapshots/$$t.png; done
