@@ -215,7 +215,7 @@ def kill_tree(procs) -> None:
 EXEC = [sys.executable, "-m", "executor", "run"]
 #: the full-run tests tolerate a descheduled executor on a busy 2-core box; the 20 ms
 #: default setpoint timeout is what test_bridge_safety.py checks
-LOADED_BOX = ["--setpoint-timeout", "0.1"]
+LOADED_BOX = ["--setpoint-timeout", "0.5"]
 
 
 @pytest.fixture(scope="module")
@@ -238,7 +238,7 @@ def cup_handover_plan_file(tmp_path_factory):
     return path
 
 
-def run_executor(plan_path, bridges, tmp_path, timeout=120, stale_ms=200):
+def run_executor(plan_path, bridges, tmp_path, timeout=120, stale_ms=1000):
     """stale_ms: the executor's state-age limit, raised from 50 ms for a loaded test box."""
     summ = tmp_path / f"summary-{bridges[0].arm}.json"
     cmd = EXEC + [str(plan_path), "--no-rrd", "--quiet", "--summary", str(summ)]
