@@ -242,7 +242,9 @@ def run_executor(plan_path, bridges, tmp_path, timeout=120, stale_ms=1000):
     """stale_ms: the executor's state-age limit, raised from 50 ms for a loaded test box."""
     summ = tmp_path / f"summary-{bridges[0].arm}.json"
     cmd = EXEC + [str(plan_path), "--no-rrd", "--quiet", "--summary", str(summ)]
-    cmd += ["--stale-ms", str(stale_ms)]
+    # the fake's first-order response lags more when the box is busy: the full-run tests
+    # check rates and setpoints, the tracking-error abort is tested against the twin
+    cmd += ["--stale-ms", str(stale_ms), "--track-err", "0.3"]
     for b in bridges:
         cmd += ["--connect", b.endpoint]
     p = subprocess.run(
