@@ -287,7 +287,18 @@ def test_sim_ctrl_c_stops_the_twin_and_keeps_the_recording(cup_plan_path, tmp_pa
     import signal
 
     out = tmp_path / "run"
-    cmd = EXEC + ["sim", "cup", "--plan", str(cup_plan_path), "--out", str(out)]
+    # realtime on a busy 2-core box: a 50 ms scheduling stall must not end the run before
+    # the Ctrl-C it tests (the 50 ms staleness abort has its own test)
+    cmd = EXEC + [
+        "sim",
+        "cup",
+        "--plan",
+        str(cup_plan_path),
+        "--out",
+        str(out),
+        "--stale-ms",
+        "500",
+    ]
     ex = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     watchdog = threading.Timer(150, ex.kill)
     watchdog.start()
