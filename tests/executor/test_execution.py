@@ -353,7 +353,16 @@ def test_frozen_twin_is_stale_state(cup_plan_path, tmp_path):
 
     twin = TwinProcess(lockstep=False)
     summ = tmp_path / "summary.json"
-    cmd = EXEC + ["run", str(cup_plan_path), "--connect", twin.endpoint, "--no-rrd"]
+    # a 200 ms limit here: on a busy 2-core box a natural 50 ms stall can come first
+    cmd = EXEC + [
+        "run",
+        str(cup_plan_path),
+        "--connect",
+        twin.endpoint,
+        "--no-rrd",
+        "--stale-ms",
+        "200",
+    ]
     ex = subprocess.Popen(
         cmd + ["--summary", str(summ)], cwd=REPO, stderr=subprocess.PIPE, text=True
     )
@@ -371,6 +380,6 @@ def test_frozen_twin_is_stale_state(cup_plan_path, tmp_path):
         watchdog.cancel()
         twin.proc.send_signal(signal.SIGCONT)
         twin.stop()
-    assert rc == 1 and "ms old (limit 50 ms)" in err, err
+    assert rc == 1 and "ms old (limit 200 ms)" in err, err
     m = json.loads(summ.read_text())
     print(f"stale-state abort {1000 * (m['abort_wall'] - t_stop):.0f} ms after the twin froze")
