@@ -72,5 +72,7 @@ motion-bench: $(STAMP) ## motion generation time per task -> results/motion_benc
 exec-bench: $(STAMP) ## streaming jitter and latency over Zenoh -> results/exec_bench.*
 	$(PY) -m executor.bench
 
+bench: twin-bench ik-bench grasp-bench select-bench motion-bench exec-bench ## every benchmark above (the paper-table bench.md is not built yet)
+
 clean: ## remove caches (keeps .venv)
 	rm -rf .pytest_cache .ruff_cache build *.egg-info
