@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from planner.kinematics import AnalyticIK
+from planner.kinematics.limits import wrap_np
 from twin.scene import Scene
 
 POS_TOL = 5e-4  #: [m]
@@ -90,8 +91,8 @@ class IKRefiner:
 
 
 def wrapped_l1(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    d = np.asarray(a) - np.asarray(b)
-    return np.abs((d + np.pi) % (2 * np.pi) - np.pi).sum(axis=-1)
+    """Sum over joints of |wrap(a - b)| [rad] (broadcasting, last axis = joints)."""
+    return np.abs(wrap_np(np.asarray(a) - np.asarray(b))).sum(axis=-1)
 
 
 def solve_key_config(

@@ -18,6 +18,7 @@ import torch
 
 from planner.kinematics import AnalyticIK
 from planner.motion.collision import CellChecker
+from planner.motion.keyconfig import wrapped_l1
 from planner.motion.sequence import KeyPoses, held_width
 from planner.selection.context import SelectionContext
 from planner.selection.sampler import sample_handover
@@ -39,8 +40,7 @@ class BaselineResult:
 
 def _wl1_pairs(qa: np.ndarray, qb: np.ndarray, oka, okb) -> np.ndarray:
     """min over branch pairs of the wrapped L1: qa (A, 8, 6), qb (B, 8, 6) -> (A, B)."""
-    d = qa[:, None, :, None, :] - qb[None, :, None, :, :]
-    c = np.abs((d + np.pi) % (2 * np.pi) - np.pi).sum(-1)  # (A, B, 8, 8)
+    c = wrapped_l1(qa[:, None, :, None, :], qb[None, :, None, :, :])  # (A, B, 8, 8)
     mask = oka[:, None, :, None] & okb[None, :, None, :]
     return np.where(mask, c, np.inf).min(axis=(2, 3))
 
@@ -98,8 +98,7 @@ class ReorientBotBaseline:
             s_rg = self._solve(self.R, rg.reshape(-1, 4, 4))
             q_rg = s_rg.q.reshape(n, n, 8, 6)
             ok_rg = s_rg.ok.reshape(n, n, 8)
-            d = q_rg[:, :, :, None, :] - s_pl.q[None, :, None, :, :]  # (k, j, 8, 8, 6)
-            c = np.abs((d + np.pi) % (2 * np.pi) - np.pi).sum(-1)
+            c = wrapped_l1(q_rg[:, :, :, None, :], s_pl.q[None, :, None, :, :])  # (k, j, 8, 8)
             mask = ok_rg[:, :, :, None] & ok_pl[None, :, None, :]
             total[i] = c_pkho[i][:, None] + np.where(mask, c, np.inf).min(axis=(2, 3))
         flat = total.ravel()

@@ -15,6 +15,7 @@ import numpy as np
 
 from planner.kinematics import AnalyticIK
 from planner.motion.collision import CellChecker, Held
+from planner.motion.keyconfig import wrapped_l1
 from planner.motion.sequence import held_width
 from twin.gripper import gripper_geometry
 from twin.scene import Scene
@@ -32,11 +33,6 @@ class FilterResult:
     @property
     def cf(self) -> int:
         return int(self.feasible.sum())
-
-
-def _wl1(a, b):
-    d = a - b
-    return np.abs((d + np.pi) % (2 * np.pi) - np.pi).sum(-1)
 
 
 class TupleFilter:
@@ -111,7 +107,7 @@ class TupleFilter:
                 res.lost["rg_ik"] += 1
                 continue
             # RG with the holding arm at its HO configuration nearest to the pick
-            br_ho.sort(key=lambda q: _wl1(q, found["pk"][0]))
+            br_ho.sort(key=lambda q: wrapped_l1(q, found["pk"][0]))
             ctx_rg = {"width": {H: w_pk, R: pre[R]}, "held": held}
             best = None
             for q_ho in br_ho[:2]:
@@ -123,9 +119,10 @@ class TupleFilter:
                 res.lost["rg_collision"] += 1
                 continue
             q_ho, br_rg = best
-            q_pk = min(found["pk"], key=lambda q: _wl1(q, q_ho))
+            q_pk = min(found["pk"], key=lambda q: wrapped_l1(q, q_ho))
             q_rg, q_pl = min(
-                ((a, b) for a in br_rg for b in found["pl"]), key=lambda ab: _wl1(ab[0], ab[1])
+                ((a, b) for a in br_rg for b in found["pl"]),
+                key=lambda ab: wrapped_l1(ab[0], ab[1]),
             )
             res.feasible[i] = True
             res.q[i] = {"pk": q_pk, "ho": q_ho, "rg": q_rg, "pl": q_pl}
