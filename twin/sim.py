@@ -15,6 +15,22 @@ SERVO_AMAX = np.array([6.0, 6.0, 8.0, 12.0, 12.0, 12.0])
 GRIPPER_CLOSE_CMD = -0.02  #: [m] commanded past closed so the pads squeeze at the force limit
 
 
+def site_pose(data: mujoco.MjData, site: int) -> np.ndarray:
+    """T_world_site (4, 4) from computed kinematics."""
+    T = np.eye(4)
+    T[:3, :3] = data.site_xmat[site].reshape(3, 3)
+    T[:3, 3] = data.site_xpos[site]
+    return T
+
+
+def set_free_pose(data: mujoco.MjData, qpos_adr: int, T_world_body: np.ndarray) -> None:
+    """Write a pose (4, 4) into a free joint's 7 qpos values (position, quaternion wxyz)."""
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(T_world_body[:3, :3]).ravel())
+    data.qpos[qpos_adr : qpos_adr + 3] = T_world_body[:3, 3]
+    data.qpos[qpos_adr + 3 : qpos_adr + 7] = q
+
+
 class Twin:
     """Cell + task in MuJoCo. Joint setpoints go through `JointServo`; `step()` advances 2 ms."""
 
@@ -81,19 +97,12 @@ class Twin:
         return pose_to_T(self.data.qpos[a : a + 3], self.data.qpos[a + 3 : a + 7])
 
     def set_object_pose(self, T_world_object: np.ndarray) -> None:
-        a = self.scene.object_qpos
-        q = np.zeros(4)
-        mujoco.mju_mat2Quat(q, np.ascontiguousarray(T_world_object[:3, :3]).ravel())
-        self.data.qpos[a : a + 3] = T_world_object[:3, 3]
-        self.data.qpos[a + 3 : a + 7] = q
+        set_free_pose(self.data, self.scene.object_qpos, T_world_object)
         self.data.qvel[self.scene.object_dof : self.scene.object_dof + 6] = 0.0
         mujoco.mj_forward(self.model, self.data)
 
     def site_pose(self, site: int) -> np.ndarray:
-        T = np.eye(4)
-        T[:3, :3] = self.data.site_xmat[site].reshape(3, 3)
-        T[:3, 3] = self.data.site_xpos[site]
-        return T
+        return site_pose(self.data, site)
 
     def grasp_pose(self, arm: str) -> np.ndarray:
         """T_world_grasp (4, 4) of an arm's gripper."""

@@ -18,6 +18,7 @@ import numpy as np
 
 from twin.cell import ARMS
 from twin.scene import Scene
+from twin.sim import set_free_pose, site_pose
 
 
 @dataclass(frozen=True)
@@ -90,25 +91,12 @@ class CellChecker:
             self.T_world_object = np.asarray(T_world_object, float)
         if held is not None:
             mujoco.mj_kinematics(self.m, d)
-            s = sc.arms[held.arm].grasp_site
-            T = np.eye(4)
-            T[:3, :3], T[:3, 3] = d.site_xmat[s].reshape(3, 3), d.site_xpos[s]
-            self.T_world_object = T @ held.T_grasp_object
-        self._set_object(self.T_world_object)
+            self.T_world_object = self.grasp_pose(held.arm) @ held.T_grasp_object
+        set_free_pose(d, sc.object_qpos, self.T_world_object)
         mujoco.mj_kinematics(self.m, d)
 
-    def _set_object(self, T: np.ndarray) -> None:
-        a = self.scene.object_qpos
-        quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(T[:3, :3]).ravel())
-        self.d.qpos[a : a + 3] = T[:3, 3]
-        self.d.qpos[a + 3 : a + 7] = quat
-
     def grasp_pose(self, arm: str) -> np.ndarray:
-        s = self.scene.arms[arm].grasp_site
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = self.d.site_xmat[s].reshape(3, 3), self.d.site_xpos[s]
-        return T
+        return site_pose(self.d, self.scene.arms[arm].grasp_site)
 
     # --- queries -------------------------------------------------------------------------
     def _pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

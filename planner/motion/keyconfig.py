@@ -18,6 +18,7 @@ import numpy as np
 from planner.kinematics import AnalyticIK
 from planner.kinematics.limits import wrap_np
 from twin.scene import Scene
+from twin.sim import site_pose
 
 POS_TOL = 5e-4  #: [m]
 ROT_TOL = np.radians(0.2)  #: [rad]
@@ -138,7 +139,4 @@ def model_grasp_pose(scene: Scene, arm: str, q: np.ndarray) -> np.ndarray:
     d.qpos[:] = m.key("home").qpos
     d.qpos[scene.arms[arm].qpos] = q
     mujoco.mj_kinematics(m, d)
-    s = scene.arms[arm].grasp_site
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = d.site_xmat[s].reshape(3, 3), d.site_xpos[s]
-    return T
+    return site_pose(d, scene.arms[arm].grasp_site)
