@@ -20,6 +20,7 @@ import torch
 from planner.motion import KeyPoses, MotionError, SequencePlanner, build_plan
 from planner.motion.verify import verify_plan
 from planner.selection import SamplerConfig, Selector
+from twin.bench import write_results
 from twin.task import BUILTIN_TASKS
 
 REPO = Path(__file__).resolve().parents[2]
@@ -111,15 +112,7 @@ def main(argv=None) -> int:
                 f"{r['traj_len_m']:.2f} | {r['dur_s']:.2f} | {r['plan_duration_s']:.1f} | "
                 f"{'yes' if r['collision_free'] and r['limits_ok'] else 'NO'} | {r['tuple']} |"
             )
-    stem = Path(args.out)
-    stem.parent.mkdir(parents=True, exist_ok=True)
-    for ext, text in (
-        (".json", json.dumps(payload, indent=2) + "\n"),
-        (".md", "\n".join(md) + "\n"),
-    ):
-        p = stem.with_suffix(ext)
-        p.with_name(p.name + ".tmp").write_text(text)
-        p.with_name(p.name + ".tmp").replace(p)
+    write_results(args.out, payload, "\n".join(md) + "\n")
     return 0
 
 

@@ -8,27 +8,17 @@ smoothness cost of the final candidates and of the chosen tuple, and CF.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 from datetime import UTC, datetime
-from pathlib import Path
 
 import numpy as np
 import torch
 
 from planner.selection import MODES, SamplerConfig, Selector
 from planner.selection.baseline import ReorientBotBaseline
+from twin.bench import write_results
 from twin.task import BUILTIN_TASKS
-
-
-def _write(stem: Path, payload: dict, md: str) -> None:
-    stem.parent.mkdir(parents=True, exist_ok=True)
-    for ext, text in ((".json", json.dumps(payload, indent=2) + "\n"), (".md", md)):
-        p = stem.with_suffix(ext)
-        tmp = p.with_name(p.name + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(p)
 
 
 def _finite_mean(v) -> float:
@@ -157,7 +147,7 @@ def main(argv=None) -> int:
                 key = "smooth_chosen" if mode == "reorientbot" else "smooth_mean"
                 sm = _finite_mean([r[key] for r in rt])
                 md.append(f"| {task} | {mode} | {sm:.2f} | {np.mean([r['cf'] for r in rt]):.1f} |")
-    _write(Path(args.out), payload, "\n".join(md) + "\n")
+    write_results(args.out, payload, "\n".join(md) + "\n")
     print(f"wrote {args.out}.json / .md")
     return 0
 
