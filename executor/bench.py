@@ -14,8 +14,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
-import json
-import platform
+import os
 import tempfile
 from pathlib import Path
 
@@ -26,6 +25,7 @@ from executor.session import execute_plan
 from executor.sim import TwinChild
 from planner.plan import SAMPLE_DT, Phase, Plan
 from twin.cell import ARMS, UR12E_VMAX, load_cell
+from twin.files import machine, write_results
 
 
 def bench_plan(seconds: float = 10.0) -> Plan:
@@ -110,23 +110,16 @@ def run_bench(seconds: float = 10.0, out: str | Path = "results/exec_bench") -> 
         "stream_s": ls.stream_time_s,
         "wall_s": ls.wall_time_s,
     }
-    import os
-
     doc = {
         "command": "make exec-bench",
         "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-        "machine": f"{platform.machine()} {os.cpu_count()} cpu, CPython "
-        f"{platform.python_version()} (shared with other jobs; load avg "
-        f"{os.getloadavg()[0]:.1f})",
+        "machine": machine(f"shared with other jobs, load avg {os.getloadavg()[0]:.1f}"),
         "jitter_p50_ms": row_rt["jitter_p50_ms"],
         "jitter_p99_ms": row_rt["jitter_p99_ms"],
         "latency_ms": row_rt["latency_p50_ms"],
         "latency_p99_ms": row_rt["latency_p99_ms"],
         "rows": [row_rt, row_ls],
     }
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps(doc, indent=2) + "\n")
     md = [
         "# Execution benchmark",
         "",
@@ -150,7 +143,7 @@ def run_bench(seconds: float = 10.0, out: str | Path = "results/exec_bench") -> 
         "between runs.",
         "",
     ]
-    out.with_suffix(".md").write_text("\n".join(md))
+    write_results(out, doc, "\n".join(md))
     return doc
 
 

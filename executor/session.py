@@ -10,6 +10,7 @@ from pathlib import Path
 from executor.metrics import run_metrics, summary_lines
 from executor.run import ExecConfig, Result, execute
 from planner.plan import Plan, PlanError, read_plan
+from twin.files import atomic_write
 
 EXIT_OK, EXIT_ABORT, EXIT_INPUT, EXIT_REFUSED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
@@ -95,7 +96,7 @@ def run_plan_file(
         return EXIT_REFUSED
     m = result_summary(plan, res)
     if summary_path:
-        Path(summary_path).write_text(json.dumps(m, indent=1, default=str) + "\n")
+        atomic_write(summary_path, json.dumps(m, indent=1, default=str) + "\n")
     for line in summary_lines(m):
         print(line, file=sys.stderr if not res.ok else sys.stdout, flush=True)
     if rrd:

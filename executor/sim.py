@@ -28,6 +28,7 @@ from executor.session import (
     stamp,
 )
 from planner.plan import PlanError, read_plan
+from twin.files import atomic_write
 
 REPO = Path(__file__).resolve().parent.parent
 TWIN_START_TIMEOUT = 90.0  #: [s] a busy machine builds the scene slowly
@@ -117,7 +118,7 @@ def _copy_plan(plan_path: Path, out: Path) -> None:
     if trace.exists():
         shutil.copy2(trace, out / "plan.trace.npz")
     doc["arrays_file"] = "plan.npz"
-    (out / "plan.json").write_text(json.dumps(doc, indent=1) + "\n")
+    atomic_write(out / "plan.json", json.dumps(doc, indent=1) + "\n")
 
 
 def run_sim(
@@ -163,9 +164,10 @@ def run_sim(
     except Exception as e:  # noqa: BLE001 (no GL on this machine: the run itself stands)
         m["snapshots"] = []
         print(f"warning: snapshots not rendered ({type(e).__name__}: {e})", file=sys.stderr)
-    (out / "metrics.json").write_text(json.dumps(m, indent=1, default=str) + "\n")
+    text = json.dumps(m, indent=1, default=str) + "\n"
+    atomic_write(out / "metrics.json", text)
     if summary_path:
-        Path(summary_path).write_text(json.dumps(m, indent=1, default=str) + "\n")
+        atomic_write(summary_path, text)
     for line in summary_lines(m):
         print(line, flush=True)
     print(f"wrote {out}/ (recording.rrd, metrics.json, {len(m['snapshots'])} snapshots)")

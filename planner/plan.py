@@ -16,11 +16,12 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from twin.files import atomic_write
 
 PLAN_VERSION = 1
 MOTION_KINDS = ("move", "approach", "retreat", "lift")
@@ -96,12 +97,6 @@ def task_hash(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_bytes(data)
-    tmp.replace(path)
-
-
 def _arr(x) -> list:
     return np.asarray(x, float).tolist()
 
@@ -153,8 +148,8 @@ def write_plan(plan: Plan, path: str | Path) -> Path:
     }
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
-    _atomic_write(npz_path, buf.getvalue())
-    _atomic_write(path, (json.dumps(doc, indent=1) + "\n").encode())
+    atomic_write(npz_path, buf.getvalue())
+    atomic_write(path, (json.dumps(doc, indent=1) + "\n").encode())
     return path
 
 

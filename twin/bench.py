@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import platform
 import time
 from datetime import UTC, datetime
 from pathlib import Path
@@ -11,26 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from twin.cell import ARMS
+from twin.files import machine, write_results
 from twin.sim import Twin
-
-
-def machine() -> str:
-    import os
-
-    return f"{platform.machine()} {os.cpu_count()} cpu, {platform.python_implementation()} " + (
-        platform.python_version()
-    )
-
-
-def write_results(stem: str | Path, payload: dict, md: str) -> None:
-    """results/<name>.json and .md, each written atomically."""
-    stem = Path(stem)
-    stem.parent.mkdir(parents=True, exist_ok=True)
-    for ext, text in ((".json", json.dumps(payload, indent=2) + "\n"), (".md", md)):
-        p = stem.with_suffix(ext)
-        tmp = p.with_name(p.name + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(p)
 
 
 def run_bench(task: str = "cup", seconds: float = 10.0, out: str | Path | None = None) -> dict:

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import os
 import zlib
 from pathlib import Path
 
 import mujoco
 import numpy as np
+
+from twin.files import atomic_write
 
 DEFAULT_CAMERA = "cell/overview"
 
@@ -40,7 +41,4 @@ def write_png(path: str | Path, rgb: np.ndarray) -> Path:
         b"IHDR", w.to_bytes(4, "big") + h.to_bytes(4, "big") + bytes([8, 2, 0, 0, 0])
     )
     png += chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b"")
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_bytes(png)
-    tmp.replace(path)
-    return path
+    return atomic_write(path, png)

@@ -10,8 +10,6 @@ the physics-checked samples.
 from __future__ import annotations
 
 import argparse
-import json
-import platform
 import subprocess
 import sys
 import time
@@ -21,6 +19,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from twin.files import machine, write_results
+
 from .data import DataConfig, generate, objects
 from .labels import GraspLabeler
 from .metrics import auroc, coverage
@@ -29,18 +29,6 @@ from .physics import PhysicsChecker
 from .prior import Discriminator, GraspPrior
 
 RESULTS = Path(__file__).resolve().parents[2] / "results"
-
-
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, torch threads {torch.get_num_threads()}, {platform.system()}"
 
 
 def eval_object(prior, disc, obj: GraspObject, cloud, ref_T, lab_T, lab_y, n, seed, rng):
@@ -88,7 +76,7 @@ def task_objects(names) -> list[tuple[str, GraspObject, np.ndarray]]:
     return out
 
 
-def write_md(res: dict, path: Path) -> None:
+def markdown(res: dict) -> str:
     lines = [
         "# grasp_bench",
         "",
@@ -114,7 +102,7 @@ def write_md(res: dict, path: Path) -> None:
             f"{r['top50_geometric_precision']:.3f} | {r['sample_geometric_success']:.3f} | "
             f"{r['coverage']:.3f} | {r['auroc']:.3f} | {r['sample_200_s']:.3f} |"
         )
-    path.write_text("\n".join(lines) + "\n")
+    return "\n".join(lines) + "\n"
 
 
 def _agg(name: str, items: list[dict]) -> dict:
@@ -181,7 +169,7 @@ def main(argv=None) -> None:
     res = {
         "command": "python -m planner.grasp.bench " + " ".join(sys.argv[1:]),
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
-        "machine": machine(),
+        "machine": machine(f"torch threads {torch.get_num_threads()}"),
         "git": subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True
         ).stdout.strip(),
@@ -201,9 +189,7 @@ def main(argv=None) -> None:
         "rows": rows,
         "wall_s": round(time.time() - t0, 1),
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.with_suffix(".json").write_text(json.dumps(res, indent=2) + "\n")
-    write_md(res, args.out.with_suffix(".md"))
+    write_results(args.out, res, markdown(res))
     print(f"wrote {args.out}.json/.md in {res['wall_s']} s")
 
 

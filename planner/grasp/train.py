@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from twin.files import atomic_write
 from twin.gripper import gripper_geometry
 
 from . import representation as rep
@@ -267,7 +268,7 @@ def main(argv=None) -> None:
     }
     prior.save(args.out / "grasp_prior.pt", **meta)
     Discriminator(dnet, cfg.disc_points).save(cfg, args.out / "grasp_discriminator.pt", **meta)
-    (args.out / "train_meta.json").write_text(json.dumps(meta, indent=2) + "\n")
+    atomic_write(args.out / "train_meta.json", json.dumps(meta, indent=2) + "\n")
     log(f"saved checkpoints to {args.out} (wall {wall / 60:.1f} min)")
 
 

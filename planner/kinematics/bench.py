@@ -11,9 +11,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import json
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -29,6 +26,7 @@ from planner.kinematics.pose import pose_errors
 from planner.kinematics.smooth import smooth_cost
 from planner.kinematics.subnetik import DEFAULT_CHECKPOINT, SubnetIK
 from twin.cell import load_cell
+from twin.files import machine, write_results
 
 PAPER = {  # mixed set, from the paper's appendix table
     "analytic": (80.2, 80.2, 0.0001, 0.031),
@@ -36,18 +34,6 @@ PAPER = {  # mixed set, from the paper's appendix table
     "mlp_refine": (100.0, 90.1, 2.11, 0.341),
 }
 SELECT_ROT_WEIGHT = 0.1  #: [m/rad] orientation weight of the best-of-8 selection by FK
-
-
-def machine() -> str:
-    cpu = platform.processor()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}"
 
 
 def timed(fn, repeats: int):
@@ -230,9 +216,7 @@ def main(argv=None) -> int:
             for k, v in PAPER.items()
         },
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.with_suffix(".json").write_text(json.dumps(out, indent=2) + "\n")
-    args.out.with_suffix(".md").write_text(md_table(rows, rho, rho_r, meta))
+    write_results(args.out, out, md_table(rows, rho, rho_r, meta))
     print(f"[ik-bench] wrote {args.out.with_suffix('.json')} and {args.out.with_suffix('.md')}")
     return 0
 

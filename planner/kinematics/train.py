@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import platform
 import sys
 import time
 from pathlib import Path
@@ -22,6 +21,7 @@ from planner.kinematics.losses import subnet_loss
 from planner.kinematics.network import SubnetConfig, SubnetMLP
 from planner.kinematics.pose import pose9d
 from planner.kinematics.subnetik import DEFAULT_CHECKPOINT, SubnetIK
+from twin.files import machine
 
 
 class Pool:
@@ -161,7 +161,7 @@ def main(argv=None) -> int:
         "angle_loss": args.angle_loss,
         "config": net.cfg.to_dict(),
         "command": " ".join(["python -m planner.kinematics.train"] + sys.argv[1:]),
-        "machine": f"{platform.machine()} {platform.processor() or platform.platform()}",
+        "machine": machine(f"torch threads {torch.get_num_threads()}"),
         "eval_1000_reachable": m,
         "torch": str(torch.__version__),
     }

@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import time
 from datetime import UTC, datetime
 from pathlib import Path
@@ -20,7 +18,7 @@ import torch
 from planner.motion import KeyPoses, MotionError, SequencePlanner, build_plan
 from planner.motion.verify import verify_plan
 from planner.selection import SamplerConfig, Selector
-from twin.bench import write_results
+from twin.files import machine, write_results
 from twin.task import BUILTIN_TASKS
 
 REPO = Path(__file__).resolve().parents[2]
@@ -90,7 +88,7 @@ def main(argv=None) -> int:
     payload = {
         "command": "make motion-bench",
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
-        "machine": f"{platform.machine()} {os.cpu_count()} cpu",
+        "machine": machine(),
         "rows": rows,
     }
     md = [

@@ -8,8 +8,6 @@ smoothness cost of the final candidates and of the chosen tuple, and CF.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 from datetime import UTC, datetime
 
 import numpy as np
@@ -17,7 +15,7 @@ import torch
 
 from planner.selection import MODES, SamplerConfig, Selector
 from planner.selection.baseline import ReorientBotBaseline
-from twin.bench import write_results
+from twin.files import machine, write_results
 from twin.task import BUILTIN_TASKS
 
 
@@ -102,7 +100,7 @@ def main(argv=None) -> int:
     payload = {
         "command": "make select-bench",
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
-        "machine": f"{platform.machine()} {os.cpu_count()} cpu, torch threads {args.threads}",
+        "machine": machine(f"torch threads {args.threads}"),
         "settings": {
             "k": 3,
             "mcmc": 5,

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -15,6 +14,7 @@ from planner.motion.sequence import KeyPoses
 from planner.selection.context import SelectionContext, build_context
 from planner.selection.filter import STAGES, TupleFilter
 from planner.selection.sampler import GuidedSampler, SamplerConfig
+from twin.files import atomic_write
 
 W_CONF, W_PLAN = 0.4, 0.6  #: composite = 0.4 conf_norm + 0.6 (1 - planning_norm)
 
@@ -46,12 +46,7 @@ class Selection:
         return json.dumps(asdict(self), indent=1)
 
     def save(self, path: str | Path) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-        tmp.write_text(self.to_json() + "\n")
-        tmp.replace(path)
-        return path
+        return atomic_write(path, self.to_json() + "\n")
 
 
 def orthonormal(T: np.ndarray) -> np.ndarray:
