@@ -140,6 +140,18 @@ class CellChecker:
     def in_collision(self) -> bool:
         return self.collides()
 
+    def free_branches(
+        self, arm: str, q: np.ndarray, ok: np.ndarray, state: dict[str, np.ndarray], **ctx
+    ) -> np.ndarray:
+        """(K,) mask of the IK branches q (K, 6) of arm that are valid (ok (K,)) and free of
+        collision with the other arms at state[other] (ctx: set_state's width, held,
+        T_world_object)."""
+        free = np.zeros(len(q), bool)
+        for j in np.flatnonzero(ok):
+            self.set_state({**state, arm: q[j]}, **ctx)
+            free[j] = not self.collides()
+        return free
+
     def check(self, q: dict[str, np.ndarray], **kw) -> list[Contact]:
         self.set_state(q, **kw)
         return self.contacts()

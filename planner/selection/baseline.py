@@ -26,6 +26,8 @@ from planner.selection.select import orthonormal
 from planner.selection.tuple import pose_from_vec
 from twin.gripper import gripper_geometry
 
+RG_CLEARANCE = 0.03  #: [m] regrasp opening beyond the held width in the RG check
+
 
 @dataclass
 class BaselineResult:
@@ -60,13 +62,11 @@ class ReorientBotBaseline:
 
     def _single_pose_free(self, arm, sol, ctx) -> np.ndarray:
         """(P, 8) ok mask with colliding branches removed (scene + self only)."""
-        ok = sol.ok.copy()
         other = self.R if arm == self.H else self.H
-        for i, j in zip(*np.nonzero(ok), strict=True):
-            self.checker.set_state({arm: sol.q[i, j], other: self.home[other]}, **ctx)
-            if self.checker.collides():
-                ok[i, j] = False
-        return ok
+        state = {other: self.home[other]}
+        return np.stack(
+            [self.checker.free_branches(arm, q, ok, state, **ctx) for q, ok in zip(sol.q, sol.ok)]
+        )
 
     def run(self, seed: int = 0) -> BaselineResult:
         t0 = time.perf_counter()
@@ -125,11 +125,7 @@ class ReorientBotBaseline:
 
     def _rg_free(self, rg: np.ndarray, width: float) -> bool:
         sol = self._solve(self.R, rg[None])
-        for j in np.flatnonzero(sol.ok[0]):
-            self.checker.set_state(
-                {self.R: sol.q[0, j], self.H: self.home[self.H]},
-                width={self.R: min(0.14, width + 0.03)},
-            )
-            if not self.checker.collides():
-                return True
-        return False
+        g = gripper_geometry()
+        ctx = {"width": {self.R: min(g.stroke, width + RG_CLEARANCE)}}
+        state = {self.H: self.home[self.H]}
+        return bool(self.checker.free_branches(self.R, sol.q[0], sol.ok[0], state, **ctx).any())

@@ -51,14 +51,7 @@ class TupleFilter:
         return self.ik.solve(Tb, ref)
 
     def _free_branches(self, arm, q8, ok8, state, ctx):
-        out = []
-        for j in np.flatnonzero(ok8):
-            s = dict(state)
-            s[arm] = q8[j]
-            self.checker.set_state(s, **ctx)
-            if not self.checker.collides():
-                out.append(q8[j])
-        return out
+        return list(q8[self.checker.free_branches(arm, q8, ok8, state, **ctx)])
 
     def run(self, pk, ho, rg, pl) -> FilterResult:
         """pk, ho, rg, pl: (N, 4, 4) world key poses (numpy)."""

@@ -27,6 +27,15 @@ def test_arm_into_table_is_robot_scene(checker):
     assert "robot-scene" in kinds
 
 
+def test_free_branches_masks_invalid_and_colliding(checker):
+    home = _home(checker)
+    down = np.array([0.0, 0.5, 0.0, 0.0, 0.0, 0.0])  # into the table
+    q = np.stack([home["left"], down, home["left"]])
+    ok = np.array([True, True, False])
+    free = checker.free_branches("left", q, ok, {"right": home["right"]})
+    assert free.tolist() == [True, False, False]
+
+
 def test_arms_into_each_other_is_robot_robot(checker):
     q = _home(checker)
     q["left"] = np.array([-1.2, -0.3, 0.0, -1.57, -1.57, 0.0])  # reaching toward +x

@@ -23,13 +23,7 @@ def _feasible(scene, checker, arm, T, state, ctx) -> bool:
     ik = AnalyticIK(scene.cell.T_flange_grasp)
     T_b = np.linalg.inv(scene.cell.T_world_base(arm)) @ T
     res = ik.solve(T_b[None], state[arm][None])
-    for j in np.flatnonzero(res.ok[0]):
-        q = dict(state)
-        q[arm] = res.q[0, j]
-        checker.set_state(q, **ctx)
-        if not checker.collides():
-            return True
-    return False
+    return bool(checker.free_branches(arm, res.q[0], res.ok[0], state, **ctx).any())
 
 
 @functools.lru_cache(maxsize=8)

@@ -84,3 +84,21 @@ def test_unreachable_target_says_why(tmp_path):
     )
     assert r.returncode == 4, r.stderr
     assert "no feasible tuple" in r.stdout and "Traceback" not in r.stderr
+
+
+def test_reorientbot_baseline_combines_consistently(cup):
+    from planner.selection.baseline import ReorientBotBaseline
+
+    base = ReorientBotBaseline(cup.ctx, cup.prior, n=24, check_top=200)
+    r = base.run(seed=0)
+    assert r.combinations == 24**3
+    assert r.checked == min(200, r.ik_feasible) and 0 <= r.cf <= r.checked
+    assert r.key_poses is not None, "no collision-free combination among the best 200"
+    kp = r.key_poses
+    task = cup.ctx.scene.task
+    # the object where the holding arm carries it == where the receiving arm expects it
+    obj_ho = kp.ho @ np.linalg.inv(kp.pk) @ task.T_world_object_init
+    obj_rg = kp.rg @ np.linalg.inv(kp.pl) @ task.T_world_object_target
+    np.testing.assert_allclose(obj_ho, obj_rg, atol=1e-6)  # float32 grasps, re-orthonormalised
+    again = ReorientBotBaseline(cup.ctx, cup.prior, n=24, check_top=200).run(seed=0)
+    assert again.score == r.score and again.cf == r.cf
