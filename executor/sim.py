@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import json
 import shutil
-import signal
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 from executor.metrics import summary_lines
+from executor.procs import free_port, stop_process
 from executor.run import ExecConfig
 from executor.session import (
     EXIT_INPUT,
@@ -36,12 +35,6 @@ TWIN_START_TIMEOUT = 90.0  #: [s] a busy machine builds the scene slowly
 
 def _err(msg: str) -> None:
     print(f"error: {msg}", file=sys.stderr, flush=True)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class TwinChild:
@@ -75,13 +68,7 @@ class TwinChild:
         return f"the twin did not start within {timeout:.0f} s"
 
     def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
+        stop_process(self.proc)
         self._log.close()
 
 

@@ -3,20 +3,15 @@ bare protocol client."""
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+from executor.procs import free_port, stop_process
+
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent.parent
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class TwinProcess:
@@ -43,13 +38,7 @@ class TwinProcess:
         return t
 
     def stop(self) -> str:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
+        stop_process(self.proc)
         return self.proc.stdout.read() if self.proc.stdout else ""
 
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -19,18 +18,14 @@ import numpy as np
 import pytest
 from fake_rtde import CallLog, env_for
 
+from executor.procs import free_port, stop_process
+
 MOCKS = Path(__file__).resolve().parent
 REPO = MOCKS.parent.parent
 FAKE_RTDE = MOCKS / "fake_rtde.py"
 for _p in (REPO / "tests" / "executor", REPO / "tests" / "twin"):  # cup_plan, grasp_scripts
     if str(_p) not in sys.path:
         sys.path.insert(0, str(_p))
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def raise_priority() -> None:
@@ -80,13 +75,7 @@ class BridgeProcess:
 
     def stop(self) -> str:
         """SIGTERM, wait; returns stderr."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(15)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
+        stop_process(self.proc, grace_s=15)
         self.stderr = self.proc.stderr.read() if self.proc.stderr else ""
         return self.stderr
 
