@@ -106,6 +106,9 @@ def build_scene(task: Task | str, cell: CellConfig | None = None) -> Scene:
     cell = load_cell() if cell is None else cell
     task = load_task(task) if not isinstance(task, Task) else task
     spec = build_spec(task, cell)
+    # the composed model's home keyframe (both arms at home, grippers open, object at its
+    # initial pose): declared here, filled in after the one compile that gives the addresses
+    spec.add_key(name="home")
     m = spec.compile()
     arms = {}
     for name in ARMS:
@@ -146,17 +149,14 @@ def build_scene(task: Task | str, cell: CellConfig | None = None) -> Scene:
             and (m.geom_contype[g] or m.geom_conaffinity[g])
         ]
     )
-    # the composed model's home keyframe: both arms at home, object at its initial pose
-    qpos = m.qpos0.copy()
+    key = m.key("home").id
+    m.key_qpos[key] = m.qpos0
+    m.key_ctrl[key] = 0.0
     for name in ARMS:
-        qpos[arms[name].qpos] = cell.home(name)
-        qpos[arms[name].gripper_qpos] = 0.07  # open
-    ctrl = np.zeros(m.nu)
-    for name in ARMS:
-        ctrl[arms[name].act_pos] = cell.home(name)
-        ctrl[arms[name].act_gripper] = 0.14
-    spec.add_key(name="home", qpos=qpos, ctrl=ctrl)
-    m = spec.compile()
+        m.key_qpos[key, arms[name].qpos] = cell.home(name)
+        m.key_qpos[key, arms[name].gripper_qpos] = 0.07  # open
+        m.key_ctrl[key, arms[name].act_pos] = cell.home(name)
+        m.key_ctrl[key, arms[name].act_gripper] = 0.14
     return Scene(
         model=m,
         task=task,
