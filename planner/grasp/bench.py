@@ -2,7 +2,8 @@
 
 Per held-out object: sample 200 grasps and score them (timed, one torch thread); physics
 check (grasp.physics) of the top-50 by confidence and of 50 random others; coverage of the
-object's geometric positives by the 200 samples (2 cm, 20 deg); discriminator AUROC against
+object's geometric positives by the 200 samples (2 cm at the TCP, 20 deg; also reported with
+the translation at the grasp-frame origin); discriminator AUROC against
 the geometric labels of the held-out labelled set plus the samples, and against physics on
 the physics-checked samples.
 """
@@ -20,13 +21,14 @@ import numpy as np
 import torch
 
 from twin.files import machine, write_results
+from twin.gripper import gripper_geometry
 
 from .data import DataConfig, generate, objects
 from .labels import GraspLabeler
 from .metrics import auroc, coverage
 from .objects import GraspObject, from_trimesh_parts
 from .physics import PhysicsChecker
-from .prior import Discriminator, GraspPrior
+from .prior import CHECKPOINTS, Discriminator, GraspPrior
 
 RESULTS = Path(__file__).resolve().parents[2] / "results"
 
@@ -40,6 +42,8 @@ def eval_object(prior, disc, obj: GraspObject, cloud, ref_T, lab_T, lab_y, n, se
     dt = time.perf_counter() - t0
     labeler = GraspLabeler(obj)
     L = labeler.label(T)
+    pen, miss = labeler.penetration_miss(T)
+    tcp = gripper_geometry().tcp_z
     order = np.argsort(-conf)
     top = order[:50]
     rest = rng.permutation(order[50:])[:50]
@@ -51,7 +55,9 @@ def eval_object(prior, disc, obj: GraspObject, cloud, ref_T, lab_T, lab_y, n, se
         "top50_physics_precision": float(ok[: len(top)].mean()),
         "top50_geometric_precision": float(L.ok[top].mean()),
         "sample_geometric_success": float(L.ok.mean()),
-        "coverage": coverage(ref_T, T) if len(ref_T) else float("nan"),
+        "sample_touch_rate": float((~pen & ~miss).mean()),
+        "coverage": coverage(ref_T, T, at=tcp) if len(ref_T) else float("nan"),
+        "coverage_origin": coverage(ref_T, T) if len(ref_T) else float("nan"),
         "phys_conf": conf[sel],
         "phys_ok": ok,
         "geo_conf": conf,
@@ -92,15 +98,23 @@ def markdown(res: dict) -> str:
         f"object, a biased subset): {res['auroc_physics']:.3f}. Geometric-label precision "
         f"against physics (training subset): {res['label_precision_physics']:.3f}.",
         "",
+        f"Sampling: {res['sampling']}. Coverage: a labelled grasp is covered when a sample "
+        "lies within 2 cm at the TCP (the point between the pads) and 20 deg (finger swap "
+        "allowed); `coverage_origin` measures the 2 cm at the grasp-frame origin, 0.19 m behind "
+        "the TCP, where 20 deg of rotation alone moves it 6.6 cm. `sample_touch_rate`: raw "
+        "samples that neither penetrate nor miss the object (fast geometric check).",
+        "",
         "| name | n | top50_physics_precision | top50_geometric_precision | "
-        "sample_geometric_success | coverage | auroc | sample_200_s |",
-        "|---|---|---|---|---|---|---|---|",
+        "sample_geometric_success | sample_touch_rate | coverage | coverage_origin | auroc | "
+        "sample_200_s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in res["rows"]:
         lines.append(
             f"| {r['name']} | {r['n']} | {r['top50_physics_precision']:.3f} | "
             f"{r['top50_geometric_precision']:.3f} | {r['sample_geometric_success']:.3f} | "
-            f"{r['coverage']:.3f} | {r['auroc']:.3f} | {r['sample_200_s']:.3f} |"
+            f"{r['sample_touch_rate']:.3f} | {r['coverage']:.3f} | {r['coverage_origin']:.3f} | "
+            f"{r['auroc']:.3f} | {r['sample_200_s']:.3f} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -119,7 +133,9 @@ def _agg(name: str, items: list[dict]) -> dict:
             np.mean([i["top50_geometric_precision"] for i in items])
         ),
         "sample_geometric_success": float(np.mean([i["sample_geometric_success"] for i in items])),
+        "sample_touch_rate": float(np.mean([i["sample_touch_rate"] for i in items])),
         "coverage": float(np.nanmean([i["coverage"] for i in items])),
+        "coverage_origin": float(np.nanmean([i["coverage_origin"] for i in items])),
         "auroc": auroc(s, y) if y is not None else auroc(cat("geo_conf"), cat("geo_y")),
         "auroc_physics": auroc(cat("phys_conf"), cat("phys_ok")),
         "sample_200_s": float(np.median([i["sample_200_s"] for i in items])),
@@ -133,13 +149,14 @@ def main(argv=None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--tasks", default="cup,t_brick,bridge_brick", help="'' to skip")
     ap.add_argument("--out", type=Path, default=RESULTS / "grasp_bench")
+    ap.add_argument("--checkpoints", type=Path, default=CHECKPOINTS, help="checkpoint folder")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     t0 = time.time()
-    prior, disc = GraspPrior.load(), Discriminator.load()
-    meta = torch.load(Path(__file__).parent / "checkpoints" / "grasp_prior.pt", weights_only=False)[
-        "meta"
-    ]
+    ck = args.checkpoints
+    prior = GraspPrior.load(ck / "grasp_prior.pt")
+    disc = Discriminator.load(ck / "grasp_discriminator.pt")
+    meta = torch.load(ck / "grasp_prior.pt", weights_only=False)["meta"]
     dcfg = DataConfig(**meta["data"])
     data = generate(dcfg, log=lambda m: print(m, flush=True))
     _, test_objs = objects(dcfg)
@@ -176,6 +193,9 @@ def main(argv=None) -> None:
         "n_objects": len(per),
         "top50_physics_precision": allr["top50_physics_precision"],
         "coverage": allr["coverage"],
+        "coverage_origin": allr["coverage_origin"],
+        "sampling": f"noise_scale {prior.noise_scale}, refine_steps {prior.refine_steps}, "
+        f"T = {prior.scheduler.T}",
         "auroc": allr["auroc"],
         "auroc_physics": allr["auroc_physics"],
         "sample_200_s": allr["sample_200_s"],

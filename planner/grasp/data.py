@@ -38,6 +38,8 @@ class DataConfig:
     physics_objects: int = 60  #: training objects re-checked in physics
     physics_pos: int = 10  #: geometric positives per physics object
     physics_neg: int = 5  #: geometric negatives per physics object
+    families: int = 2  #: version of the family size ranges in objects.py (2: brick
+    #: thickness to 45 mm, bridge legs to 45 mm, so the built-in task objects' sizes are in range)
 
     def key(self) -> str:
         return hashlib.sha1(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:10]

@@ -27,13 +27,18 @@ def auroc(score: np.ndarray, label: np.ndarray) -> float:
     return float((r[label].sum() - n1 * (n1 + 1) / 2) / (n1 * n0))
 
 
-def grasp_distance(Ta: np.ndarray, Tb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def grasp_distance(
+    Ta: np.ndarray, Tb: np.ndarray, at: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Pairwise translation [m] and rotation [deg] distances, Ta (A,4,4), Tb (B,4,4) -> (A,B).
 
     The rotation distance is the smaller of R_a^T R_b and R_a^T R_b Rz(pi) (parallel-jaw
-    symmetry). Translation is between grasp-frame origins.
+    symmetry). Translation is between the points `at` [m] along each grasp's +z (approach)
+    axis: 0 = grasp-frame origins (gripper base), tcp_z = the TCP between the pads.
     """
-    dt = np.linalg.norm(Ta[:, None, :3, 3] - Tb[None, :, :3, 3], axis=-1)
+    pa = Ta[:, :3, 3] + at * Ta[:, :3, 2]
+    pb = Tb[:, :3, 3] + at * Tb[:, :3, 2]
+    dt = np.linalg.norm(pa[:, None] - pb[None], axis=-1)
     M = np.einsum("aji,bjk->abik", Ta[:, :3, :3], Tb[:, :3, :3])  # R_a^T R_b
     tr = np.trace(M, axis1=2, axis2=3)
     tr_flip = -M[..., 0, 0] - M[..., 1, 1] + M[..., 2, 2]
@@ -42,13 +47,18 @@ def grasp_distance(Ta: np.ndarray, Tb: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def coverage(
-    T_ref: np.ndarray, T_sampled: np.ndarray, max_m: float = 0.02, max_deg: float = 20.0
+    T_ref: np.ndarray,
+    T_sampled: np.ndarray,
+    max_m: float = 0.02,
+    max_deg: float = 20.0,
+    at: float = 0.0,
 ) -> float:
-    """Fraction of reference grasps with a sampled grasp within max_m and max_deg."""
+    """Fraction of reference grasps with a sampled grasp within max_m and max_deg (translation
+    measured at the point `at` along the approach axis, see grasp_distance)."""
     if len(T_ref) == 0:
         return float("nan")
     covered = np.zeros(len(T_ref), bool)
     for i in range(0, len(T_ref), 256):
-        dt, da = grasp_distance(T_ref[i : i + 256], T_sampled)
+        dt, da = grasp_distance(T_ref[i : i + 256], T_sampled, at)
         covered[i : i + 256] = ((dt <= max_m) & (da <= max_deg)).any(1)
     return float(covered.mean())

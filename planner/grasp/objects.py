@@ -205,8 +205,8 @@ def _bottle(rng) -> list[np.ndarray]:
 
 
 def _t_brick(rng) -> list[np.ndarray]:
-    L, w, t = rng.uniform(0.08, 0.16), rng.uniform(0.02, 0.05), rng.uniform(0.015, 0.035)
-    sl, sw = rng.uniform(0.05, 0.12), rng.uniform(0.015, 0.04)
+    L, w, t = rng.uniform(0.08, 0.16), rng.uniform(0.02, 0.05), rng.uniform(0.015, 0.045)
+    sl, sw = rng.uniform(0.05, 0.12), rng.uniform(0.015, 0.045)
     return [
         _box([0, 0, 0], [L / 2, w / 2, t / 2]),
         _box([0, -w / 2 - sl / 2 + 0.002, 0], [sw / 2, sl / 2, t / 2]),
@@ -215,7 +215,7 @@ def _t_brick(rng) -> list[np.ndarray]:
 
 def _l_brick(rng) -> list[np.ndarray]:
     L1, L2 = rng.uniform(0.06, 0.15), rng.uniform(0.05, 0.12)
-    w, t = rng.uniform(0.02, 0.045), rng.uniform(0.015, 0.035)
+    w, t = rng.uniform(0.02, 0.045), rng.uniform(0.015, 0.045)
     return [
         _box([L1 / 2, 0, 0], [L1 / 2, w / 2, t / 2]),
         _box([w / 2, w / 2 + L2 / 2 - 0.002, 0], [w / 2, L2 / 2, t / 2]),
@@ -223,8 +223,8 @@ def _l_brick(rng) -> list[np.ndarray]:
 
 
 def _bridge(rng) -> list[np.ndarray]:
-    L, w, t = rng.uniform(0.1, 0.18), rng.uniform(0.025, 0.05), rng.uniform(0.015, 0.03)
-    lh, lw = rng.uniform(0.03, 0.07), rng.uniform(0.015, 0.035)
+    L, w, t = rng.uniform(0.1, 0.18), rng.uniform(0.025, 0.055), rng.uniform(0.015, 0.035)
+    lh, lw = rng.uniform(0.03, 0.07), rng.uniform(0.015, 0.045)
     parts = [_box([0, 0, lh + t / 2], [L / 2, w / 2, t / 2])]
     for s in (-1, 1):
         parts.append(_box([s * (L / 2 - lw / 2), 0, lh / 2 + 0.001], [lw / 2, w / 2, lh / 2]))

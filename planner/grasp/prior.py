@@ -48,6 +48,7 @@ class GraspPrior:
         self.t_scale = float(t_scale)  #: [m] translation scale of the grasp vector
         self.tcp_offset = float(tcp_offset)  #: [m] x encodes the point this far along +z
         self.noise_scale = 1.0  #: default reverse-step noise multiplier of sample()
+        self.refine_steps = 0  #: default extra final (t = 1) denoising steps of sample()
         self.scheduler = DDPMScheduler.cosine(net.T)
         self.dim = rep.D
 
@@ -59,6 +60,7 @@ class GraspPrior:
         net.load_state_dict({k: v.float() for k, v in ck["state_dict"].items()})
         prior = GraspPrior(net, ck["t_scale"], ck.get("tcp_offset", 0.0))
         prior.noise_scale = float(ck.get("noise_scale", 1.0))
+        prior.refine_steps = int(ck.get("refine_steps", 0))
         return prior
 
     def save(self, path: str | Path = PRIOR_CKPT, **meta) -> None:
@@ -70,6 +72,7 @@ class GraspPrior:
                 "t_scale": self.t_scale,
                 "tcp_offset": self.tcp_offset,
                 "noise_scale": self.noise_scale,
+                "refine_steps": self.refine_steps,
                 "state_dict": sd,
                 "meta": meta,
             },
@@ -106,11 +109,30 @@ class GraspPrior:
         """T_obj_grasp (..., 4, 4) -> x (..., 9), differentiable."""
         return rep.from_pose(T, self.t_scale, feats.center, self.tcp_offset)
 
+    def refine_x(self, x: torch.Tensor, feats: CloudFeatures, steps: int) -> torch.Tensor:
+        """Repeat the last (t = 1, noise-free) reverse step `steps` times on x (B, 9).
+
+        Each step replaces x by the model's clean estimate from x read as a t = 1 sample
+        (x - sqrt(1 - ab_1) eps) / sqrt(ab_1): a few of them pull the samples onto the grasp
+        manifold (fewer misses and penetrations), many of them shrink the spread toward the
+        modes (less coverage). Differentiable like eps.
+        """
+        for _ in range(steps):
+            x = self.scheduler.mean(x, 1, self.eps(x, 1, feats))
+        return x
+
     @torch.no_grad()
     def sample_x(
-        self, feats: CloudFeatures, n: int, seed: int = 0, noise_scale: float = 1.0
+        self,
+        feats: CloudFeatures,
+        n: int,
+        seed: int = 0,
+        noise_scale: float = 1.0,
+        refine_steps: int = 0,
     ) -> torch.Tensor:
-        """DDPM ancestral sampling -> x_0 (n, 9); noise_scale < 1 lowers the temperature."""
+        """DDPM ancestral sampling -> x_0 (n, 9); noise_scale < 1 lowers the temperature,
+        refine_steps > 0 adds that many final t = 1 steps (refine_x). The defaults are the
+        plain reverse process of the paper's eq. 4."""
         g = torch.Generator().manual_seed(int(seed))
         sch = self.scheduler
         x = torch.randn(n, rep.D, generator=g)
@@ -118,21 +140,30 @@ class GraspPrior:
             e = self.eps(x, t, feats)
             z = torch.randn(n, rep.D, generator=g) * noise_scale if t > 1 else torch.zeros(n, rep.D)
             x = sch.step(x, t, e, z)
-        return x
+        return self.refine_x(x, feats, refine_steps)
 
     def sample(
-        self, P, n: int = 200, seed: int = 0, noise_scale: float | None = None
+        self,
+        P,
+        n: int = 200,
+        seed: int = 0,
+        noise_scale: float | None = None,
+        refine_steps: int | None = None,
     ) -> np.ndarray:
         """n grasps T_obj_grasp (n, 4, 4) float32 for the cloud P (N, 3) [m], object frame.
 
-        noise_scale: reverse-step noise multiplier (default: the checkpoint's, see model card).
+        noise_scale: reverse-step noise multiplier; refine_steps: extra final t = 1 steps
+        (defaults: the checkpoint's, see the model card).
         """
         if n < 1:
             raise ValueError(f"number of grasps must be >= 1, got {n}")
+        if refine_steps is not None and refine_steps < 0:
+            raise ValueError(f"refine_steps must be >= 0, got {refine_steps}")
         feats = self.encode(P, seed)
+        ns = self.noise_scale if noise_scale is None else noise_scale
+        k = self.refine_steps if refine_steps is None else refine_steps
         with torch.no_grad():
-            ns = self.noise_scale if noise_scale is None else noise_scale
-            return self.to_pose(self.sample_x(feats, n, seed, ns), feats).numpy()
+            return self.to_pose(self.sample_x(feats, n, seed, ns, k), feats).numpy()
 
 
 class Discriminator:

@@ -208,6 +208,9 @@ def parse(argv=None) -> argparse.Namespace:
         "--tcp-offset", type=float, default=gripper_geometry().tcp_z, help="[m] see representation"
     )
     ap.add_argument("--noise-scale", type=float, default=0.5, help="default sampling noise")
+    ap.add_argument(
+        "--refine-steps", type=int, default=0, help="default extra t = 1 steps of sample()"
+    )
     ap.add_argument("--workers", type=int, default=2, help="data generation processes")
     ap.add_argument("--log-every", type=int, default=200)
     ap.add_argument("--out", type=Path, default=CHECKPOINTS)
@@ -237,8 +240,9 @@ def main(argv=None) -> None:
     else:
         net, t_scale, gl = train_generator(data, cfg, args, log)
         prior = GraspPrior(net, t_scale, args.tcp_offset)
-        prior.noise_scale = args.noise_scale
         prior.save(args.out / "grasp_prior.pt", stage="generator only")
+    # sampling defaults of the checkpoint, also what the on-generator samples are drawn with
+    prior.noise_scale, prior.refine_steps = args.noise_scale, args.refine_steps
     t_gen = time.time() - t0 - t_data
     train_objs = objects(dcfg)[0]
     on_generator_samples(prior, data, train_objs, args.gen_samples, log)

@@ -91,6 +91,16 @@ def test_auroc_and_coverage():
     S = np.eye(4)[None].copy()
     S[0, :3, :3] = np.diag([-1.0, -1.0, 1.0])  # finger swap: the same grasp
     assert coverage(T, S) == 2 / 3
+    # 15 deg about the TCP (0.19 m out): the origin swings 5 cm, the TCP stays put
+    a = np.radians(15.0)
+    Ry = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+    tcp = np.array([0.0, 0.0, 0.19])
+    R = np.eye(4)
+    R[:3, :3], R[:3, 3] = Ry, tcp - Ry @ tcp
+    assert coverage(np.eye(4)[None], R[None]) == 0.0
+    assert coverage(np.eye(4)[None], R[None], at=0.19) == 1.0
+    R[:3, :3] = Ry @ Ry  # 30 deg: outside 20 deg wherever it is measured
+    assert coverage(np.eye(4)[None], R[None], at=0.19) == 0.0
 
 
 def test_tiny_training_lowers_loss():

@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from executor.replay import replay_plan
 from planner.motion import KeyPoses, MotionConfig, MotionError, SequencePlanner, build_plan
 from planner.motion.verify import verify_plan
 from planner.plan import read_plan, write_plan
 from twin.pointcloud import perceive
 from twin.scene import build_scene
-from twin.sim import Twin
 
 DATA = Path(__file__).parent / "data"
 
@@ -64,37 +64,26 @@ def test_metrics_are_reported(planned):
     assert 0 < m["traj_len_m"] < 10 and 0 < m["dur_s"] < plan.duration
 
 
-def _replay(plan, task):
-    tw = Twin(task)
-    for a, q in plan.q_start.items():
-        tw.set_q(a, q)
-    tw.step(50)
-    worst = 0.0
-    for ph in plan.phases:
-        if ph.is_motion:
-            for i in range(1, len(ph.t)):
-                for a in ph.arms:
-                    tw.command(a, ph.q[a][i], ph.qd[a][i])
-                tw.step()
-                worst = max(worst, *(np.abs(tw.get_q(a) - ph.q[a][i]).max() for a in ph.arms))
-        else:
-            tw.gripper(ph.arms[0], close=ph.kind == "grip", width=ph.width)
-            tw.step(250)
-    tw.step(500)
-    return tw, worst
-
-
 def test_cup_plan_executed_in_physics_reaches_the_target():
     scene = build_scene("cup")
     key = _tuple("cup")
     plan = build_plan(scene, key, SequencePlanner(scene, perceive(scene).P_object).plan(key))
-    tw, worst = _replay(plan, "cup")
-    T, Tt = tw.object_pose(), scene.task.T_world_object_target
-    dR = T[:3, :3].T @ Tt[:3, :3]
-    ang = np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1)))
-    assert np.linalg.norm(T[:3, 3] - Tt[:3, 3]) < 0.02
-    assert ang < 15.0
-    assert worst < 0.02  # servo tracked the plan
+    r = replay_plan(plan)
+    assert not r.dropped
+    assert r.final_pos_err_m < 0.02 and r.final_angle_err_deg < 15.0 and r.exec_success
+    assert r.max_track_err_rad < 0.02  # servo tracked the plan
+
+
+def test_replay_flags_a_grip_on_nothing():
+    scene = build_scene("cup")
+    key = _tuple("cup")
+    plan = build_plan(scene, key, SequencePlanner(scene, perceive(scene).P_object).plan(key))
+    first_grip = next(i for i, ph in enumerate(plan.phases) if ph.kind == "grip")
+    plan.phases = [ph for i, ph in enumerate(plan.phases) if i >= first_grip or not ph.is_motion]
+    plan.finalize()
+    r = replay_plan(plan)  # the left gripper closes at home, far from the cup
+    assert r.dropped and not r.exec_success
+    assert r.final_pos_err_m > 0.1
 
 
 def test_unreachable_key_pose_names_it():
