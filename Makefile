@@ -11,7 +11,7 @@ export PYTHONDONTWRITEBYTECODE := 1
 
 .DEFAULT_GOAL := help
 .PHONY: help install test lint format sim review snapshots twin-bench train-ik ik-bench \
-        train-grasp grasp-bench select-bench motion-bench exec-bench bench clean
+        train-grasp grasp-bench select-bench motion-bench exec-bench bench-table bench clean
 
 help: ## show this help
 	@grep -hE '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-14s %s\n", $$1, $$2}'
@@ -72,7 +72,10 @@ motion-bench: $(STAMP) ## motion generation time per task -> results/motion_benc
 exec-bench: $(STAMP) ## streaming jitter and latency over Zenoh -> results/exec_bench.*
 	$(PY) -m executor.bench
 
-bench: twin-bench ik-bench grasp-bench select-bench motion-bench exec-bench ## every benchmark above (the paper-table bench.md is not built yet)
+bench-table: $(STAMP) ## the paper's tables: every configuration end to end -> results/bench.*
+	$(PY) -m executor.paper_bench
+
+bench: twin-bench ik-bench grasp-bench select-bench motion-bench exec-bench bench-table ## every benchmark above
 
 clean: ## remove caches (keeps .venv)
 	rm -rf .pytest_cache .ruff_cache build *.egg-info
