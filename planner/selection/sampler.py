@@ -40,6 +40,10 @@ class SamplerConfig:
     params: EnergyParams = field(default_factory=EnergyParams)
     max_step: float = 0.25  #: cap on one guidance step's norm (x space, per pose)
     min_confidence: float = 0.1  #: ranking keeps tuples whose PK and PL confidence reach this
+    #: [deg] a grasp whose pad faces meet the object's faces at more than this is rejected:
+    #: closing squeezes the faces flat and turns the object by about that angle in the hand,
+    #: so it would no longer be where the later key poses expect it
+    max_pad_tilt_deg: float = 10.0
 
     def __post_init__(self):
         if self.mode not in MODES:

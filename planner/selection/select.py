@@ -111,7 +111,13 @@ class Selector:
             task=self.ctx.scene.task.name,
             mode=cfg.mode,
             seed=cfg.seed,
-            settings={"k": cfg.k, "mcmc": cfg.mcmc, "pairs": N, "weights": cfg.weights.as_dict()},
+            settings={
+                "k": cfg.k,
+                "mcmc": cfg.mcmc,
+                "pairs": N,
+                "weights": cfg.weights.as_dict(),
+                "max_pad_tilt_deg": cfg.max_pad_tilt_deg,
+            },  # fmt: skip
             feasible=fr.cf > 0,
             cf=fr.cf,
             n=N,
@@ -123,8 +129,9 @@ class Selector:
         for key, G_ in (("pk", out.G_pk), ("pl", out.G_pl)):
             idx = np.flatnonzero(fr.feasible)
             if len(idx):
-                reason = self.labeler.label(G_.numpy().astype(float)[idx]).reason
-                ok = ~np.isin(reason, self.fatal)
+                lab = self.labeler.label(G_.numpy().astype(float)[idx])
+                tilt = np.degrees(np.arccos(np.clip(lab.cos_cone, -1.0, 1.0)))
+                ok = ~np.isin(lab.reason, self.fatal) & (tilt <= cfg.max_pad_tilt_deg)
                 fr.feasible[idx[~ok]] = False
                 fr.lost[f"{key}_grasp"] = int((~ok).sum())
             else:

@@ -21,8 +21,15 @@ def test_aggregate_means_over_planned_and_rates_over_all():
     assert math.isclose(row["succ_pct"], 100 / 3) and math.isclose(row["exec_pct"], 100 / 3)
     assert row["cf"] == 4.0 and math.isnan(row["pk_conf"])
     md = markdown(
-        {"command": "x", "date": "d", "machine": "m", "wall_s": 1.0, "tasks": ["cup"],
-         "seeds": 1, "rows": [row]}  # fmt: skip
+        {
+            "command": "x",
+            "date": "d",
+            "machine": "m",
+            "wall_s": 1.0,
+            "tasks": ["cup"],
+            "seeds": 1,
+            "rows": [row],
+        }  # fmt: skip
     )
     assert "| full | easy | 3 | 2 | 5.000 |" in md and "| – |" in md
 

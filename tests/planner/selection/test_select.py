@@ -102,3 +102,11 @@ def test_reorientbot_baseline_combines_consistently(cup):
     np.testing.assert_allclose(obj_ho, obj_rg, atol=1e-6)  # float32 grasps, re-orthonormalised
     again = ReorientBotBaseline(cup.ctx, cup.prior, n=24, check_top=200).run(seed=0)
     assert again.score == r.score and again.cf == r.cf
+
+
+def test_pad_tilt_limit_rejects_grasps_that_would_turn_the_object(cup):
+    loose = cup.select(SamplerConfig(seed=0, max_pad_tilt_deg=90.0, **SMALL))
+    none = cup.select(SamplerConfig(seed=0, max_pad_tilt_deg=0.0, **SMALL))
+    assert loose.cf == none.cf > 0  # same tuples survive the exact filter
+    assert none.lost["pk_grasp"] == none.cf and not none.feasible  # no face is exactly flat
+    assert none.settings["max_pad_tilt_deg"] == 0.0
