@@ -78,7 +78,7 @@ def run_one(selector: Selector, planner: SequencePlanner, twin: Twin, config: st
     row = {"config": config, "seed": seed, **{k: NAN for k in METRICS}}
     row.update(succ_pct=0.0, exec_pct=0.0, cf=0, planned=False, note="")
     if config == "reorientbot":
-        r = ReorientBotBaseline(selector.ctx, selector.prior).run(seed)
+        r = ReorientBotBaseline(selector.ctx, selector.prior, disc=selector.disc).run(seed)
         row.update(cf=r.cf, plan_time_s=r.time_s)
         kp, rg_cost = r.key_poses, NAN
         if kp is None:

@@ -1,7 +1,9 @@
 """The adapted ReorientBot baseline of the paper: sample, combine everything, filter, score.
 
-100 pick and 100 place grasps from the prior (plain reverse diffusion), 100 random handover
-poses, and all 100^3 combinations with g_RG = h(...). Filters: analytic IK for every pose,
+100 pick and 100 place grasps from the prior, drawn as GraspGen is used: plain reverse
+diffusion (noise scale 1, as the guided sampler), kept when the discriminator's confidence
+reaches 0.5 (the most confident others fill up when too few do), 100 random handover poses, and all 100^3 combinations with
+g_RG = h(...). Filters: analytic IK for every pose,
 scene and self collision of each single pose (dual-arm inter-collisions ignored, as in the
 paper), joint ranges; score: total L1 joint displacement PK->HO + RG->PL with the best IK
 branches. Vectorised over the combinations; the exact RG collision check runs lazily on the
@@ -16,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from planner.grasp import Discriminator
 from planner.kinematics import AnalyticIK
 from planner.motion.collision import CellChecker
 from planner.motion.keyconfig import wrapped_l1
@@ -26,6 +29,7 @@ from planner.selection.select import orthonormal
 from planner.selection.tuple import pose_from_vec
 from twin.gripper import gripper_geometry
 
+MIN_CONFIDENCE = 0.5  #: grasps of the prior kept for the combinations (GraspGen-style)
 RG_CLEARANCE = 0.03  #: [m] regrasp opening beyond the held width in the RG check
 
 
@@ -48,8 +52,11 @@ def _wl1_pairs(qa: np.ndarray, qb: np.ndarray, oka, okb) -> np.ndarray:
 
 
 class ReorientBotBaseline:
-    def __init__(self, ctx: SelectionContext, prior, n: int = 100, check_top: int = 1000):
+    def __init__(
+        self, ctx: SelectionContext, prior, n: int = 100, check_top: int = 1000, disc=None
+    ):
         self.ctx, self.prior, self.n, self.check_top = ctx, prior, n, check_top
+        self.disc = disc if disc is not None else Discriminator.load()
         self.scene = ctx.scene
         self.ik = AnalyticIK(self.scene.cell.T_flange_grasp)
         self.checker = CellChecker(self.scene)
@@ -71,10 +78,14 @@ class ReorientBotBaseline:
     def run(self, seed: int = 0) -> BaselineResult:
         t0 = time.perf_counter()
         n, ctx = self.n, self.ctx
-        feats = self.prior.encode(ctx.perception.P_object, seed)
+        P = ctx.perception.P_object
+        G = self.prior.sample(P, 4 * n, seed, noise_scale=1.0, refine_steps=0)
+        conf = self.disc.score(P, G, seed)
+        good = np.flatnonzero(conf >= MIN_CONFIDENCE)[: 2 * n]  # sample order: random
+        rest = np.setdiff1d(np.argsort(-conf, kind="stable"), good, assume_unique=True)
+        G = G[np.concatenate([good, rest[: 2 * n - len(good)]])]
         gen = torch.Generator().manual_seed(seed)
         with torch.no_grad():
-            G = self.prior.to_pose(self.prior.sample_x(feats, 2 * n, seed), feats).numpy()
             ho = orthonormal(pose_from_vec(sample_handover(ctx, n, gen)).numpy())
         T0 = self.scene.task.T_world_object_init
         T1 = self.scene.task.T_world_object_target

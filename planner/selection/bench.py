@@ -60,7 +60,7 @@ def main(argv=None) -> int:
                     flush=True,
                 )
             if not args.no_baseline and seed < 2:
-                base = ReorientBotBaseline(sel.ctx, sel.prior)
+                base = ReorientBotBaseline(sel.ctx, sel.prior, disc=sel.disc)
                 b = base.run(seed=seed)
                 per["reorientbot"].append(
                     {

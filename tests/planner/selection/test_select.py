@@ -89,7 +89,7 @@ def test_unreachable_target_says_why(tmp_path):
 def test_reorientbot_baseline_combines_consistently(cup):
     from planner.selection.baseline import ReorientBotBaseline
 
-    base = ReorientBotBaseline(cup.ctx, cup.prior, n=24, check_top=200)
+    base = ReorientBotBaseline(cup.ctx, cup.prior, n=24, check_top=200, disc=cup.disc)
     r = base.run(seed=0)
     assert r.combinations == 24**3
     assert r.checked == min(200, r.ik_feasible) and 0 <= r.cf <= r.checked
@@ -100,7 +100,7 @@ def test_reorientbot_baseline_combines_consistently(cup):
     obj_ho = kp.ho @ np.linalg.inv(kp.pk) @ task.T_world_object_init
     obj_rg = kp.rg @ np.linalg.inv(kp.pl) @ task.T_world_object_target
     np.testing.assert_allclose(obj_ho, obj_rg, atol=1e-6)  # float32 grasps, re-orthonormalised
-    again = ReorientBotBaseline(cup.ctx, cup.prior, n=24, check_top=200).run(seed=0)
+    again = ReorientBotBaseline(cup.ctx, cup.prior, n=24, check_top=200, disc=cup.disc).run(seed=0)
     assert again.score == r.score and again.cf == r.cf
 
 
