@@ -121,6 +121,37 @@ def on_generator_samples(prior: GraspPrior, data, objs, n: int, log) -> None:
             log(f"on-generator: {k + 1} objects, geometric success {acc:.2f}, {el:.0f} s")
 
 
+SAMPLING_GRID = tuple((ns, k) for ns in (0.5, 0.7, 1.0) for k in (0, 3, 6, 10))
+
+
+def tune_sampling(
+    prior: GraspPrior, recs, objs, min_touch: float, log, grid=SAMPLING_GRID, n: int = 200
+) -> tuple[tuple[float, int], list[dict]]:
+    """Pick (noise_scale, refine_steps) on validation objects (every 24th training object):
+    the largest coverage (2 cm at the TCP, 20 deg) among the settings whose samples neither
+    penetrate nor miss at >= min_touch; the largest such rate if none reaches it."""
+    from .metrics import coverage
+
+    tcp = gripper_geometry().tcp_z
+    val = list(range(0, len(recs), 24))[:10]
+    rows = []
+    for ns, k in grid:
+        cov, touch = [], []
+        for j in val:
+            r, lab = recs[j], GraspLabeler(objs[j])
+            T = prior.sample(r["cloud"], n, seed=j, noise_scale=ns, refine_steps=k)
+            cov.append(coverage(r["T"][r["y"] & (r["kind"] == 0)], T, at=tcp))
+            pen, miss = lab.penetration_miss(T)
+            touch.append(float((~pen & ~miss).mean()))
+        rows.append({"noise_scale": ns, "refine_steps": k, "coverage": float(np.mean(cov)),
+                     "touch": float(np.mean(touch))})  # fmt: skip
+        log(f"sampling noise {ns} refine {k}: coverage {rows[-1]['coverage']:.3f} "
+            f"touch {rows[-1]['touch']:.3f}")  # fmt: skip
+    ok = [r for r in rows if r["touch"] >= min_touch]
+    best = max(ok, key=lambda r: r["coverage"]) if ok else max(rows, key=lambda r: r["touch"])
+    return (best["noise_scale"], best["refine_steps"]), rows
+
+
 def disc_pools(r: dict) -> list[tuple[np.ndarray, np.ndarray]]:
     """(T, y) pools: positives, antipodal negatives, perturbed, generator samples."""
     y, kind = r["y"], r["kind"]
@@ -196,7 +227,7 @@ def parse(argv=None) -> argparse.Namespace:
     ap.add_argument("--n-test", type=int, default=DataConfig.n_test)
     ap.add_argument("--steps", type=int, default=10, help="diffusion steps T")
     ap.add_argument("--n-keys", type=int, default=NetConfig.n_keys, help="attended points")
-    ap.add_argument("--gen-iters", type=int, default=9000)
+    ap.add_argument("--gen-iters", type=int, default=30000)
     ap.add_argument("--disc-iters", type=int, default=5000)
     ap.add_argument("--objects-per-batch", type=int, default=16)
     ap.add_argument("--grasps-per-object", type=int, default=32)
@@ -207,10 +238,12 @@ def parse(argv=None) -> argparse.Namespace:
     ap.add_argument(
         "--tcp-offset", type=float, default=gripper_geometry().tcp_z, help="[m] see representation"
     )
-    ap.add_argument("--noise-scale", type=float, default=0.5, help="default sampling noise")
     ap.add_argument(
-        "--refine-steps", type=int, default=0, help="default extra t = 1 steps of sample()"
+        "--sampling",
+        default="auto",
+        help="default noise_scale,refine_steps of sample(), e.g. 0.7,6; 'auto': tune_sampling",
     )
+    ap.add_argument("--min-touch", type=float, default=0.9, help="auto sampling: touch-rate floor")
     ap.add_argument("--workers", type=int, default=2, help="data generation processes")
     ap.add_argument("--log-every", type=int, default=200)
     ap.add_argument("--out", type=Path, default=CHECKPOINTS)
@@ -241,10 +274,16 @@ def main(argv=None) -> None:
         net, t_scale, gl = train_generator(data, cfg, args, log)
         prior = GraspPrior(net, t_scale, args.tcp_offset)
         prior.save(args.out / "grasp_prior.pt", stage="generator only")
-    # sampling defaults of the checkpoint, also what the on-generator samples are drawn with
-    prior.noise_scale, prior.refine_steps = args.noise_scale, args.refine_steps
     t_gen = time.time() - t0 - t_data
     train_objs = objects(dcfg)[0]
+    # sampling defaults of the checkpoint, also what the on-generator samples are drawn with
+    tuning = []
+    if args.sampling == "auto":
+        (ns, k), tuning = tune_sampling(prior, data["train"], train_objs, args.min_touch, log)
+    else:
+        ns, k = float(args.sampling.split(",")[0]), int(args.sampling.split(",")[1])
+    prior.noise_scale, prior.refine_steps = ns, k
+    log(f"sampling defaults: noise_scale {ns}, refine_steps {k}")
     on_generator_samples(prior, data, train_objs, args.gen_samples, log)
     dnet, dl = train_discriminator(data, cfg, args, log)
     wall = time.time() - t0
@@ -269,6 +308,8 @@ def main(argv=None) -> None:
         "gen_loss_first_last": [float(np.mean(gl[:100])), float(np.mean(gl[-200:]))],
         "disc_bce_first_last": [float(np.mean(dl[:100])), float(np.mean(dl[-200:]))],
         "t_scale_m": prior.t_scale,
+        "sampling": {"noise_scale": prior.noise_scale, "refine_steps": prior.refine_steps},
+        "sampling_tuning": tuning,
     }
     prior.save(args.out / "grasp_prior.pt", **meta)
     Discriminator(dnet, cfg.disc_points).save(cfg, args.out / "grasp_discriminator.pt", **meta)

@@ -2,11 +2,11 @@
 
 100 pick and 100 place grasps from the prior, drawn as GraspGen is used: plain reverse
 diffusion (noise scale 1, as the guided sampler), kept when the discriminator's confidence
-reaches 0.5 (the most confident others fill up when too few do), 100 random handover poses, and all 100^3 combinations with
-g_RG = h(...). Filters: analytic IK for every pose,
-scene and self collision of each single pose (dual-arm inter-collisions ignored, as in the
-paper), joint ranges; score: total L1 joint displacement PK->HO + RG->PL with the best IK
-branches. Vectorised over the combinations; the exact RG collision check runs lazily on the
+reaches 0.5 (the most confident others fill up when too few do); 100 random handover poses;
+all 100^3 combinations with g_RG = h(...). Filters: analytic IK for every pose, scene and
+self collision of each single pose (dual-arm inter-collisions ignored, as in the paper),
+joint ranges; score: total L1 joint displacement PK->HO + RG->PL with the best IK branches.
+Vectorised over the combinations; the exact RG collision check runs lazily on the
 best-scored combinations only (there are a million).
 """
 
