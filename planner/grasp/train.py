@@ -1,7 +1,9 @@
 """`make train-grasp`: generate the data set, train the diffusion prior, then the discriminator.
 
-    python -m planner.grasp.train [--gen-iters 9000] [--disc-iters 5000] [--seed 0]
+    python -m planner.grasp.train [--gen-iters 30000] [--disc-iters 5000] [--seed 0]
 
+Stages: data (objects, labels, physics re-check; cached), generator, sampling defaults
+(tune_sampling on validation training objects), on-generator samples, discriminator.
 The discriminator is trained on geometric positives, antipodal negatives, perturbed
 positives (hard negatives) and the trained generator's own samples labelled by the
 geometric check (on-generator training). Seeded; torch uses one thread.
