@@ -131,7 +131,11 @@ def tune_sampling(
 ) -> tuple[tuple[float, int], list[dict]]:
     """Pick (noise_scale, refine_steps) on validation objects (every 24th training object):
     the largest coverage (2 cm at the TCP, 20 deg) among the settings whose samples neither
-    penetrate nor miss at >= min_touch; the largest such rate if none reaches it."""
+    penetrate nor miss at >= min_touch; the largest such rate if none reaches it.
+
+    The floor (default 0.97) is high because the validation objects were trained on: unseen
+    objects run 5-10 points lower (model card), and the built-in task objects must stay
+    >= 0.8."""
     from .metrics import coverage
 
     tcp = gripper_geometry().tcp_z
@@ -245,7 +249,7 @@ def parse(argv=None) -> argparse.Namespace:
         default="auto",
         help="default noise_scale,refine_steps of sample(), e.g. 0.7,6; 'auto': tune_sampling",
     )
-    ap.add_argument("--min-touch", type=float, default=0.9, help="auto sampling: touch-rate floor")
+    ap.add_argument("--min-touch", type=float, default=0.97, help="auto sampling: touch-rate floor")
     ap.add_argument("--workers", type=int, default=2, help="data generation processes")
     ap.add_argument("--log-every", type=int, default=200)
     ap.add_argument("--out", type=Path, default=CHECKPOINTS)

@@ -36,6 +36,7 @@ def test_checkpoints_load(prior, disc):
     n = sum(p.numel() for p in prior.net.parameters())
     assert n > 10_000 and all(torch.isfinite(p).all() for p in prior.net.parameters())
     assert disc.n_points > 0
+    assert 0.0 < prior.noise_scale <= 1.0 and prior.refine_steps >= 0  # sampling defaults
 
 
 @pytest.mark.parametrize("name", ["cup", "t_brick"])
@@ -49,12 +50,23 @@ def test_samples_touch_without_penetrating(prior, disc, name):
     assert conf.shape == (200,) and ((conf >= 0) & (conf <= 1)).all()
     pen, miss = GraspLabeler(obj).penetration_miss(T)
     good = ~pen & ~miss
-    # raw diffusion samples: about 55-80 % are good on these objects (model card); floor 45 %
-    assert good.mean() >= 0.45, f"{name}: only {good.mean():.2f} of raw samples are good"
-    # sampled and ranked (the top 50 of 200 by confidence): >= 80 % good
+    # the sampler's output as it comes (checkpoint defaults, no ranking): >= 80 % good
+    assert good.mean() >= 0.8, f"{name}: only {good.mean():.2f} of the samples are good"
+    # ranked by the discriminator (the top 50 of 200) they are better still
     top = np.argsort(-conf)[:50]
-    assert good[top].mean() >= 0.8, f"{name}: top-50 only {good[top].mean():.2f} good"
-    assert good[top].mean() > good.mean()
+    assert good[top].mean() >= max(0.9, good.mean()), f"{name}: top-50 {good[top].mean():.2f}"
+
+
+def test_refine_steps_tighten_the_samples(prior):
+    obj, cloud = _task_object("t_brick")
+    lab = GraspLabeler(obj)
+    plain = prior.sample(cloud, 100, seed=2, refine_steps=0)
+    refined = prior.sample(cloud, 100, seed=2, refine_steps=10)
+    assert np.allclose(plain, prior.sample(cloud, 100, seed=2, refine_steps=0))
+    good = [float(np.mean(~np.logical_or(*lab.penetration_miss(T)))) for T in (plain, refined)]
+    assert good[1] > good[0], good
+    with pytest.raises(ValueError, match="refine_steps"):
+        prior.sample(cloud, 4, refine_steps=-1)
 
 
 def test_sample_ranked(prior, disc):
