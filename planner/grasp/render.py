@@ -20,6 +20,12 @@ from .labels import GraspLabeler
 from .objects import GraspObject
 from .prior import Discriminator, GraspPrior
 
+PALETTE = (
+    (0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
+    (0.58, 0.4, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.5, 0.5, 0.5),
+    (0.74, 0.74, 0.13), (0.09, 0.75, 0.81), (0.2, 0.2, 0.6), (0.6, 0.2, 0.2),
+)  # fmt: skip
+
 
 def grasp_picture(
     obj: GraspObject, T: np.ndarray, widths: np.ndarray, good: np.ndarray, size=(720, 600)
@@ -58,7 +64,9 @@ def grasp_picture(
     for i in range(len(T)):
         for side in ("left", "right"):
             d.qpos[m.joint(f"g{i}/finger_{side}_joint").qposadr[0]] = widths[i] / 2
-        rgba = [0.2, 0.75, 0.3, 0.3] if good[i] else [0.55, 0.6, 0.75, 0.25]
+        # one hue per grasp so each can be told apart; failing ones (labels) in grey
+        hue = PALETTE[i % len(PALETTE)]
+        rgba = [*hue, 0.45] if good[i] else [0.55, 0.55, 0.6, 0.25]
         for g in range(m.ngeom):
             name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
             if m.geom_group[g] == 2 and m.geom_bodyid[g] and name == "":
