@@ -31,16 +31,23 @@ class GripperGeometry:
     boxes: tuple
 
     def collision_spheres(
-        self, width: float, spacing: float = 0.02, finger_spacing: float | None = None
+        self,
+        width: float,
+        spacing: float = 0.02,
+        finger_spacing: float | None = None,
+        exclude: tuple[str, ...] = (),
     ) -> np.ndarray:
         """Spheres (K, 4) = [x, y, z, r] in the grasp frame covering the collision geoms.
 
         width: [m] opening between the pads; spacing: [m] sphere grid on the palm;
         finger_spacing: [m] finer grid on fingers and pads (default: spacing), so the spheres
-        hug the fingertips that must come close to tables and bin floors.
+        hug the fingertips that must come close to tables and bin floors; exclude: boxes whose
+        name contains one of these strings are left out (e.g. "pad").
         """
         out = []
-        for _name, c, h, side in self.boxes:
+        for name, c, h, side in self.boxes:
+            if any(x in name for x in exclude):
+                continue
             c = np.array(c, dtype=float)
             c[0] += side * width / 2.0
             sp = spacing if side == 0 or finger_spacing is None else finger_spacing

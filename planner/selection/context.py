@@ -30,6 +30,12 @@ class SelectionContext:
     q_home: dict  #: arm -> (6,) tensor
     spheres: torch.Tensor  #: (K, 4) gripper + wrist collision spheres [x, y, z, r], grasp frame
     spheres_coarse: torch.Tensor  #: (Kc, 4) coarser set for gripper-gripper distances
+    #: (Kb, 4) gripper without its pads + wrist, for penetration of the object (grasp frame)
+    spheres_body: torch.Tensor
+    #: the object's convex parts as half-spaces [n, b] (n . x <= b inside, unit n), object
+    #: frame: face count -> (P, F, 4) for the parts with that many faces
+    object_planes: dict
+    object_radius: float  #: [m] bounding sphere of the object about its frame origin
     tcp_z: float  #: [m]
     T_flange_grasp: torch.Tensor  #: (4, 4)
     ho_center: torch.Tensor  #: (3,)
@@ -66,6 +72,20 @@ def wrist_spheres(length: float = 0.16, radius: float = 0.065, spacing: float = 
     return np.stack([np.zeros_like(z), np.zeros_like(z), z, np.full_like(z, radius)], 1)
 
 
+def object_planes(scene: Scene) -> tuple[dict, float]:
+    """Half-spaces of the task object's convex parts in its body frame, grouped by face count
+    (F -> (P, F, 4) [n, b]), and the radius [m] of its bounding sphere about the origin."""
+    from planner.grasp.objects import from_trimesh_parts
+
+    task = scene.task
+    parts = from_trimesh_parts(task.name, task.object_parts(), task.object_mass).parts
+    groups: dict[int, list] = {}
+    for p in parts:
+        groups.setdefault(len(p.b), []).append(np.concatenate([p.A, p.b[:, None]], axis=1))
+    radius = max(float(np.linalg.norm(p.vertices, axis=1).max()) for p in parts)
+    return {F: _t(np.stack(g)) for F, g in sorted(groups.items())}, radius
+
+
 def build_context(
     task: Scene | str,
     seed: int = 0,
@@ -82,6 +102,7 @@ def build_context(
     sdf = build_sdf(per.P_scene, per.N_scene, lo, hi, voxel=sdf_voxel)
     g = gripper_geometry()
     H, R = cell.holding_arm, cell.receiving_arm
+    planes, radius = object_planes(scene)
     return SelectionContext(
         scene=scene,
         perception=per,
@@ -98,6 +119,16 @@ def build_context(
             )
         ),
         spheres_coarse=_t(g.collision_spheres(grip_width, spacing=0.045)),
+        spheres_body=_t(
+            np.concatenate(
+                [
+                    g.collision_spheres(grip_width, 0.04, finger_spacing=0.02, exclude=("pad",)),
+                    wrist_spheres(),
+                ]
+            )
+        ),
+        object_planes=planes,
+        object_radius=radius,
         tcp_z=g.tcp_z,
         T_flange_grasp=_t(cell.T_flange_grasp),
         ho_center=_t(cell.handover_center),

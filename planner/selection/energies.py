@@ -48,6 +48,8 @@ class EnergyParams:
     ik_pos_tol: float = 0.02  #: [m] a SubnetIK hypothesis counts as valid below this FK error
     ik_rot_tol: float = 0.15  #: [rad]
     region_scale: float = 0.1  #: [m] the region penalty is ((excess) / scale)^2
+    #: grasp collision also penalises the gripper (pads excepted) inside the object itself
+    object_collision: bool = False
 
 
 class KeyPoseBatch(NamedTuple):
@@ -75,8 +77,34 @@ def scene_collision(ctx: SelectionContext, T: torch.Tensor, p: EnergyParams) -> 
     return v**2 / p.margin**2
 
 
+def object_penetration(ctx: SelectionContext, G: torch.Tensor, p: EnergyParams) -> torch.Tensor:
+    """v^2 / delta^2 with v = max(0, -soft-min signed clearance) of the gripper's non-pad
+    spheres (and wrist) to the object's convex parts, grasps G (N, 4, 4) in the object frame;
+    (N,). Only penetration costs (the pads are meant to touch, the rest just not go in)."""
+    S = ctx.spheres_body
+    c = sphere_centres(G, S)  # (N, K, 3) object frame
+    r = S[:, 3].expand(c.shape[:2])
+    # only spheres that reach into the object's bounding sphere can penetrate it
+    near = (c.detach().norm(dim=-1) < ctx.object_radius + r).flatten()
+    idx = near.nonzero().squeeze(1)
+    cn = c.reshape(-1, 3)[idx]
+    part_d = [
+        (torch.einsum("mc,pfc->mpf", cn, A[..., :3]) - A[..., 3]).amax(-1)  # (M, P) per part
+        for A in ctx.object_planes.values()
+    ]
+    # >= the distance outside a part, exact inside; the union: the nearest part
+    dn = torch.cat(part_d, dim=1).amin(-1) - r.reshape(-1)[idx]
+    d = torch.full_like(r.reshape(-1), 1.0).index_put((idx,), dn).reshape(r.shape)
+    v = torch.relu(-softmin(d, p.softmin_tau))
+    return v**2 / p.margin**2
+
+
 def grasp_collision(ctx, b: KeyPoseBatch, p: EnergyParams) -> torch.Tensor:
-    return scene_collision(ctx, b.pk, p) + scene_collision(ctx, b.pl, p)
+    """Pick and place grippers against the scene (and, with p.object_collision, the object)."""
+    e = scene_collision(ctx, b.pk, p) + scene_collision(ctx, b.pl, p)
+    if p.object_collision:
+        e = e + object_penetration(ctx, b.G_pk, p) + object_penetration(ctx, b.G_pl, p)
+    return e
 
 
 def handover_collision(ctx, b: KeyPoseBatch, p: EnergyParams) -> torch.Tensor:

@@ -110,3 +110,22 @@ def test_pose_vector_round_trip():
     R = T[:, :3, :3]
     torch.testing.assert_close(R.transpose(1, 2) @ R, torch.eye(3, dtype=v.dtype).expand(5, 3, 3))
     torch.testing.assert_close(pose_from_vec(vec_from_pose(T)), T)
+
+
+def test_object_penetration_costs_a_gripper_inside_the_object(ctx64):
+    # T-brick: the bar spans x +-6 cm; fingers at the 10 cm sphere opening sit at x ~ +-5.5 cm
+    G = torch.eye(4, dtype=torch.float64).repeat(3, 1, 1)
+    G[0, 2, 3] = -0.17  # TCP 2 cm above the centre: the fingers reach down into the bar
+    G[1, 2, 3] = 0.3  # far above the object, approaching away from it: nothing inside
+    G[2, 2, 3] = -0.195  # TCP at the centre: fingers in the bar
+    e = E.object_penetration(ctx64, G, P)
+    assert e[0] > 0 and e[1] == 0 and e[2] > 0
+    v = torch.tensor(vec_from_pose(G[[0, 2]]).numpy(), dtype=torch.float64, requires_grad=True)
+    _check_fd(lambda x: E.object_penetration(ctx64, pose_from_vec(x), P), [v])
+    # off by default (the paper's g_coll); on, it is part of grasp_collision
+    a, b, c = _inputs(ctx64, seed=4)
+    bt = _batch(ctx64, a, b, c)
+    with_obj = E.grasp_collision(ctx64, bt, E.EnergyParams(softmin_tau=0.01, object_collision=True))
+    expect = E.grasp_collision(ctx64, bt, P) + E.object_penetration(ctx64, bt.G_pk, P)
+    expect = expect + E.object_penetration(ctx64, bt.G_pl, P)
+    torch.testing.assert_close(with_obj, expect)
