@@ -169,7 +169,7 @@ def markdown(doc: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m executor.paper_bench", description=__doc__)
     ap.add_argument("--tasks", nargs="+", default=list(BUILTIN_TASKS))
-    ap.add_argument("--seeds", type=int, default=4, help="seeds per task and configuration")
+    ap.add_argument("--seeds", type=int, default=8, help="seeds per task and configuration")
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=CONFIGS)
     ap.add_argument("--threads", type=int, default=1)
