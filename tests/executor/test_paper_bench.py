@@ -36,12 +36,17 @@ def test_aggregate_means_over_planned_and_rates_over_all():
 
 def test_one_task_one_config_end_to_end(tmp_path):
     out = tmp_path / "bench"
-    assert main(["--tasks", "cup", "--seeds", "1", "--configs", "noebm", "--out", str(out)]) == 0
+    args = ["--tasks", "t_brick", "--seeds", "1", "--configs", "full", "--out", str(out)]
+    assert main(args) == 0
     doc = json.loads(out.with_suffix(".json").read_text())
-    assert [r["name"] for r in doc["rows"]] == ["noebm", "noebm"]
-    assert doc["rows"][1]["tier"] == "easy" and len(doc["runs"]) == 1
+    assert [r["name"] for r in doc["rows"]] == ["full", "full"]
+    assert doc["rows"][1]["tier"] == "medium" and len(doc["runs"]) == 1
     run = doc["runs"][0]
-    assert run["task"] == "cup" and run["config"] == "noebm"
-    if run["planned"]:  # a plan came out: it was checked and executed
-        assert run["traj_delta_rad"] > 0 and "final_pos_err_m" in run
+    assert run["task"] == "t_brick" and run["config"] == "full" and run["cf"] > 0
+    # seed 0 plans (results/bench.json): the plan was verified and replayed in physics
+    assert run["planned"], run["note"]
+    assert run["traj_delta_rad"] > 0 and 0 <= run["pk_ca_pct"] <= 100
+    assert run["succ_pct"] in (0.0, 100.0) and "final_pos_err_m" in run
+    ok = run["final_pos_err_m"] <= 0.02 and run["final_angle_err_deg"] <= 15.0
+    assert (run["exec_pct"] == 100.0) == (ok and not run["dropped"])
     assert out.with_suffix(".md").read_text().startswith("# Paper tables")
