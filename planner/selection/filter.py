@@ -4,7 +4,10 @@ A tuple survives when every key pose has an IK branch whose whole-cell state is 
 free: PK (object resting at its initial pose), PL (object resting at its target), HO (the
 holding gripper carries the object, the other arm at home) and RG (the receiving gripper
 at the object held at HO). Grippers are opened to the grasp's width plus a clearance, the
-holding gripper is closed on the object. Losses are counted per filter stage.
+holding gripper is closed on the object. The RG stage also requires the pre-regrasp pose
+(RG backed off along its approach, where the receiving arm waits during the handover) to be
+reachable and free with the holding arm at HO: the motion generator starts the regrasp there.
+Losses are counted per filter stage.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import numpy as np
 from planner.kinematics import AnalyticIK
 from planner.motion.collision import CellChecker, Held
 from planner.motion.keyconfig import wrapped_l1
-from planner.motion.sequence import held_width
+from planner.motion.sequence import MotionConfig, held_width
 from twin.gripper import gripper_geometry
 from twin.scene import Scene
 
@@ -61,6 +64,9 @@ class TupleFilter:
         T1 = self.scene.task.T_world_object_target
         sol = {k: self._ik(a, T) for k, a, T in (("pk", H, pk), ("ho", H, ho), ("rg", R, rg),
                                                   ("pl", R, pl))}  # fmt: skip
+        prerg = rg.copy()
+        prerg[:, :3, 3] -= MotionConfig.pregrasp_offset * rg[:, :3, 2]
+        sol["prerg"] = self._ik(R, prerg)
         res = FilterResult(feasible=np.zeros(N, bool), lost={s: 0 for s in STAGES})
         for i in range(N):
             G_pk = np.linalg.inv(pk[i]) @ T0
@@ -105,7 +111,12 @@ class TupleFilter:
             best = None
             for q_ho in br_ho[:2]:
                 br_rg = self._free_branches(R, sol["rg"].q[i], sol["rg"].ok[i], {H: q_ho}, ctx_rg)
-                if br_rg:
+                if (
+                    br_rg
+                    and self.checker.free_branches(
+                        R, sol["prerg"].q[i], sol["prerg"].ok[i], {H: q_ho}, **ctx_rg
+                    ).any()
+                ):
                     best = (q_ho, br_rg)
                     break
             if best is None:

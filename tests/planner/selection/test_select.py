@@ -110,3 +110,28 @@ def test_pad_tilt_limit_rejects_grasps_that_would_turn_the_object(cup):
     assert loose.cf == none.cf > 0  # same tuples survive the exact filter
     assert none.lost["pk_grasp"] == none.cf and not none.feasible  # no face is exactly flat
     assert none.settings["max_pad_tilt_deg"] == 0.0
+
+
+def test_survivors_can_wait_at_their_pre_regrasp_pose():
+    from planner.motion.collision import Held
+    from planner.motion.sequence import MotionConfig, held_width
+
+    sel = Selector("t_brick")
+    f = sel.filter
+    # seed 6: without the pre-regrasp check the chosen tuple's receiving arm could not wait
+    # backed off from RG (none of its IK branches there is collision-free)
+    s = sel.select(SamplerConfig(seed=6))
+    assert s.feasible
+    kp = s.keyposes()
+    H, R = sel.ctx.holding, sel.ctx.receiving
+    task = sel.ctx.scene.task
+    G_pk = np.linalg.inv(kp.pk) @ task.T_world_object_init
+    G_pl = np.linalg.inv(kp.pl) @ task.T_world_object_target
+    prerg = kp.rg.copy()
+    prerg[:3, 3] -= MotionConfig.pregrasp_offset * kp.rg[:3, 2]
+    sol = f._ik(R, prerg[None])
+    width = {H: held_width(G_pk, f.P), R: min(f.stroke, held_width(G_pl, f.P) + f.clearance)}
+    q_ho = np.array(s.q["ho"][H])
+    free = f.checker.free_branches(R, sol.q[0], sol.ok[0], {H: q_ho}, width=width,
+                                   held=Held(H, G_pk))  # fmt: skip
+    assert free.any()
