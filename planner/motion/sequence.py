@@ -207,6 +207,15 @@ class SequencePlanner:
             raise MotionError(f"segment '{name}': timed straight move collides")
         self._add_motion(kind, name, {arm: tr})
 
+    def retreat(self, arm: str, T0, T1, name: str) -> None:
+        """A straight retreat after a release; when the straight line is blocked (the other
+        gripper next to the fingers, the arm's own wrist within clearance), no retreat: the
+        free move that follows leaves from here instead (OMPL, checked like every move)."""
+        try:
+            self.cartesian(arm, T0, T1, "retreat", name)
+        except MotionError as e:
+            self.planners[name] = f"skipped ({e})"
+
     def key_config(self, arm: str, T: np.ndarray, name: str) -> np.ndarray:
         try:
             kc = solve_key_config(self.scene, arm, T, self.q[arm], self._free_fn(arm),
@@ -317,7 +326,7 @@ class SequencePlanner:
                       "both arms to the handover")  # fmt: skip
         self.cartesian(R, T_prerg, key.rg, "approach", f"{R} approach regrasp")
         self.handover_release(H, R, key.rg, f"{H} release (handover)")
-        self.cartesian(H, key.ho, T_ho_retreat, "retreat", f"{H} retreat")
+        self.retreat(H, key.ho, T_ho_retreat, f"{H} retreat")
         # place: H home while R to pre-place
         q_prepl = self.key_config(R, T_prepl, "pre-place")
         self.parallel(
@@ -328,8 +337,7 @@ class SequencePlanner:
         self.cartesian(R, T_prepl, T_place, "approach", f"{R} approach place")
         keys["pl"] = {R: self.q[R].copy()}
         self.release(R, f"{R} release (place)")
-        self.cartesian(R, T_place, _offset(T_place, back=c.retreat_offset), "retreat",
-                       f"{R} retreat")  # fmt: skip
+        self.retreat(R, T_place, _offset(T_place, back=c.retreat_offset), f"{R} retreat")
         self._add_motion(
             "move", f"{R} -> home", {R: self.move(R, self.scene.cell.home(R), "R home")}
         )

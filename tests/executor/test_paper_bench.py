@@ -50,3 +50,13 @@ def test_one_task_one_config_end_to_end(tmp_path):
     ok = run["final_pos_err_m"] <= 0.02 and run["final_angle_err_deg"] <= 15.0
     assert (run["exec_pct"] == 100.0) == (ok and not run["dropped"])
     assert out.with_suffix(".md").read_text().startswith("# Paper tables")
+
+
+def test_blocked_straight_retreat_falls_back_to_the_free_move(tmp_path):
+    # t_brick, ho, seed 3: the receiving arm's straight retreat after the place is blocked
+    # (its wrist within clearance of the gripper); the plan leaves by the free move instead
+    out = tmp_path / "bench"
+    args = ["--tasks", "t_brick", "--configs", "ho", "--first-seed", "3", "--seeds", "1"]
+    assert main([*args, "--out", str(out)]) == 0
+    run = json.loads(out.with_suffix(".json").read_text())["runs"][0]
+    assert run["planned"] and run["succ_pct"] == 100.0, run["note"]
