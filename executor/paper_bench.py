@@ -26,6 +26,7 @@ from datetime import UTC, datetime
 import numpy as np
 import torch
 
+from executor.metrics import PLAN_METRICS
 from executor.replay import replay_plan
 from planner.motion import MotionError, SequencePlanner, build_plan
 from planner.motion.sequence import KeyPoses
@@ -37,20 +38,7 @@ from twin.sim import Twin
 from twin.task import BUILTIN_TASKS
 
 CONFIGS = ("noebm", "full", "ho", "nomcmc", "reorientbot")
-METRICS = (
-    "traj_delta_rad",
-    "traj_len_m",
-    "dur_s",
-    "pk_conf",
-    "pl_conf",
-    "rg_cost",
-    "pk_ca_pct",
-    "pl_ca_pct",
-    "succ_pct",
-    "cf",
-    "plan_time_s",
-    "exec_pct",
-)
+METRICS = (*PLAN_METRICS, "exec_pct")  #: the DESIGN 11 `bench` row keys
 NAN = float("nan")
 
 
