@@ -4,6 +4,7 @@ Robotiq URCap client against the fake socket server, the drift-free period clock
 import sys
 import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -27,10 +28,13 @@ from twin import protocol as P  # noqa: E402
 from twin.zenoh_cfg import open_session  # noqa: E402
 
 
-def test_a_setpoint_beyond_the_joint_speed_is_clamped_and_reported(rtde_call_log):  # noqa: F811
+@contextmanager
+def served_arm(params: ServoParams):
+    """The left arm's bridge server on the ur_rtde fake in this process, and a raw client:
+    yields (arm, server, client)."""
     ep = f"tcp/127.0.0.1:{free_port()}"
     session = open_session(listen=[ep])
-    arm = UrArm("fake-ur", ServoParams(lookahead=0.05, gain=500), NoGripper(), rtde=fake_rtde)
+    arm = UrArm("fake-ur", params, NoGripper(), rtde=fake_rtde)
     lim = P.ur12e_limits()
     info = P.Info("left", "fake", ["j"] * 6, lim, "realtime")
     server = BridgeArmServer(session, "left", arm, lim, info, setpoint_timeout=0.5)
@@ -39,6 +43,19 @@ def test_a_setpoint_beyond_the_joint_speed_is_clamped_and_reported(rtde_call_log
     loop.start()
     c = RawClient([ep])
     try:
+        yield arm, server, c
+    finally:
+        stop.set()
+        loop.join(5)
+        c.close()
+        server.close()
+        arm.close()
+        session.close()
+
+
+def test_a_setpoint_beyond_the_joint_speed_is_clamped_and_reported(rtde_call_log):  # noqa: F811
+    lim = P.ur12e_limits()
+    with served_arm(ServoParams(lookahead=0.05, gain=500)) as (arm, server, c):
         c.declare_executor()
         s0 = c.state("left")
         q0 = s0.q.copy()
@@ -54,13 +71,6 @@ def test_a_setpoint_beyond_the_joint_speed_is_clamped_and_reported(rtde_call_log
         assert c.wait(lambda: c.states["left"].faults & P.Fault.CLAMPED, 5.0)
         s = c.state("left")
         assert s.mode == P.Mode.TRACKING and s.faults == P.Fault.CLAMPED
-    finally:
-        stop.set()
-        loop.join(5)
-        c.close()
-        server.close()
-        arm.close()
-        session.close()
     calls = rtde_call_log.of("servoJ")
     assert all(x.args[3:] == (0.002, 0.05, 500) for x in calls)
     pan = np.array([x.args[0][0] for x in calls])
@@ -183,17 +193,7 @@ def test_precheck_of_a_host_that_never_answers_times_out_in_about_a_second():
 
 def test_a_refused_servoj_is_a_robot_stop(rtde_call_log):  # noqa: F811
     """The program stopped on the pendant: servoJ returns False -> FAULT, no more servoJ."""
-    ep = f"tcp/127.0.0.1:{free_port()}"
-    session = open_session(listen=[ep])
-    arm = UrArm("fake-ur", ServoParams(), NoGripper(), rtde=fake_rtde)
-    lim = P.ur12e_limits()
-    info = P.Info("left", "fake", ["j"] * 6, lim, "realtime")
-    server = BridgeArmServer(session, "left", arm, lim, info, setpoint_timeout=0.5)
-    stop = threading.Event()
-    loop = threading.Thread(target=serve, args=(server, None, stop), daemon=True)
-    loop.start()
-    c = RawClient([ep])
-    try:
+    with served_arm(ServoParams()) as (arm, server, c):
         c.declare_executor()
         s0 = c.state("left")
         q, seq, _ = stream(c, "left", 9, s0.q, s0.t, 30)
@@ -201,13 +201,6 @@ def test_a_refused_servoj_is_a_robot_stop(rtde_call_log):  # noqa: F811
         stream(c, "left", 9, q, s0.t, 30, seq0=seq + 1)
         assert c.wait(lambda: c.states["left"].mode == P.Mode.FAULT, 5.0), c.states["left"]
         assert c.state("left").faults & P.Fault.ROBOT_STOP
-    finally:
-        stop.set()
-        loop.join(5)
-        c.close()
-        server.close()
-        arm.close()
-        session.close()
     names = rtde_call_log.names()
     i_stop = names.index("stopScript")
     after = names[i_stop:]
