@@ -5,8 +5,11 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
+
+import numpy as np
 
 from executor.procs import free_port, stop_process
 
@@ -43,17 +46,16 @@ class TwinProcess:
 
 
 class RawClient:
-    """A bare protocol client for tests: sends hand-made messages, keeps the latest states."""
+    """A bare executor stand-in: hand-made setpoints, latest states, its liveliness token."""
 
-    def __init__(self, endpoint: str, prefix: str = "bicell"):
-        import threading
-
+    def __init__(self, endpoints: str | list[str], prefix: str = "bicell"):
         from twin import protocol as P
         from twin.zenoh_cfg import open_session
 
         self.P, self.prefix = P, prefix
-        self.session = open_session(connect=[endpoint], connect_timeout_ms=5000)
-        self.states = {}
+        eps = [endpoints] if isinstance(endpoints, str) else list(endpoints)
+        self.session = open_session(connect=eps, connect_timeout_ms=10000)
+        self.states: dict = {}
         self.cv = threading.Condition()
         self.subs = [
             self.session.declare_subscriber(
@@ -64,11 +66,12 @@ class RawClient:
         self.token = None
 
     def _on_state(self, arm, sample):
+        s = self.P.decode_state(sample.payload.to_bytes())
         with self.cv:
-            self.states[arm] = self.P.decode_state(sample.payload.to_bytes())
+            self.states[arm] = s
             self.cv.notify_all()
 
-    def wait(self, pred, timeout=10.0) -> bool:
+    def wait(self, pred, timeout: float = 10.0) -> bool:
         deadline = time.monotonic() + timeout
         with self.cv:
             while not pred():
@@ -78,24 +81,31 @@ class RawClient:
                 self.cv.wait(min(left, 0.01))
         return True
 
-    def state(self, arm="left"):
-        assert self.wait(lambda: arm in self.states), "no state from the twin"
+    def state(self, arm: str = "left"):
+        assert self.wait(lambda: arm in self.states), f"no state from {arm}"
         with self.cv:
             return self.states[arm]
 
-    def declare_executor(self):
+    def declare_executor(self) -> None:
         self.token = self.session.liveliness().declare_token(self.P.executor_alive_key(self.prefix))
 
-    def put_servo(self, arm, buf: bytes):
+    def undeclare_executor(self) -> float:
+        t = time.monotonic()
+        self.token.undeclare()
+        self.token = None
+        return t
+
+    def put_servo(self, arm: str, buf: bytes) -> float:
+        t = time.monotonic()
         self.session.put(self.P.key(self.prefix, arm, "servo"), buf)
+        return t
 
-    def servo(self, arm, session, seq, t, q, qd=None):
-        import numpy as np
+    def servo(self, arm, session, seq, t, q, qd=None) -> float:
+        qd = np.zeros(6) if qd is None else np.asarray(qd, float)
+        sp = self.P.Servo(session, seq, t, np.asarray(q, float), qd)
+        return self.put_servo(arm, self.P.encode_servo(sp))
 
-        qd = np.zeros(6) if qd is None else qd
-        self.put_servo(arm, self.P.encode_servo(self.P.Servo(session, seq, t, np.asarray(q), qd)))
-
-    def close(self):
+    def close(self) -> None:
         for h in (self.token, *self.subs):
             if h is not None:
                 h.undeclare()

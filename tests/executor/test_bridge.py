@@ -11,10 +11,9 @@ for p in (HERE.parent / "mocks", HERE, HERE.parent / "twin"):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
-from bridge_harness import (  # noqa: E402, F401 (fixtures)
+from bridge_harness import (  # noqa: E402
     LOADED_BOX,
     BridgeProcess,
-    cup_handover_plan_file,
     expected_commands,
     kill_tree,
     match_plan,
@@ -31,11 +30,11 @@ def _servoj(log):
 
 
 def test_cup_handover_on_two_bridges_servoj_at_500hz_matching_the_plan(
-    cup_handover_plan_file,  # noqa: F811
+    cup_handover_plan_path,  # conftest.py
     tmp_path,
 ):
     """grasp -> handover -> regrasp -> place streamed to two bridges (robotiq on both)."""
-    plan = read_plan(cup_handover_plan_file)
+    plan = read_plan(cup_handover_plan_path)
     grips = {a: FakeRobotiq(object_pos=200) for a in ("left", "right")}
     bridges = {}
     try:
@@ -47,7 +46,7 @@ def test_cup_handover_on_two_bridges_servoj_at_500hz_matching_the_plan(
                 fake={"q0": plan.q_start[a].tolist()},
                 extra=["--gripper", "robotiq", "--gripper-port", port, *LOADED_BOX],
             )
-        p, m = run_executor(cup_handover_plan_file, list(bridges.values()), tmp_path)
+        p, m = run_executor(cup_handover_plan_path, list(bridges.values()), tmp_path)
         logs = {a: b.call_log() for a, b in bridges.items()}
     finally:
         kill_tree(list(bridges.values()))

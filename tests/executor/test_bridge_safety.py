@@ -21,12 +21,11 @@ for p in (HERE.parent / "mocks", HERE, HERE.parent / "twin"):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
-from bridge_harness import (  # noqa: E402, F401 (fixtures)
+from bridge_harness import (  # noqa: E402
     LOADED_BOX,
     REPO,
     BridgeProcess,
     RawClient,
-    cup_plan_file,
     kill_tree,
     run_executor,
     stream,
@@ -149,8 +148,8 @@ def test_each_trigger_servostops_in_time_and_no_servoj_follows(tmp_path):
     assert "holds:" in bridge.stderr and "violation" in bridge.stderr
 
 
-def test_protective_stop_reaches_the_executor_and_aborts(cup_plan_file, tmp_path):  # noqa: F811
-    plan = read_plan(cup_plan_file)
+def test_protective_stop_reaches_the_executor_and_aborts(cup_plan_path, tmp_path):
+    plan = read_plan(cup_plan_path)
     n_stop = 600  # the fake stops the arm at the 600th servoJ (1.2 s into the run)
     left = right = None
     try:
@@ -166,7 +165,7 @@ def test_protective_stop_reaches_the_executor_and_aborts(cup_plan_file, tmp_path
             fake={"q0": plan.q_start["right"].tolist()},
             extra=["--gripper", "none", *LOADED_BOX],
         )
-        p, m = run_executor(cup_plan_file, [left, right], tmp_path)
+        p, m = run_executor(cup_plan_path, [left, right], tmp_path)
         log = left.call_log()
         right.stop()
     finally:
@@ -183,8 +182,8 @@ def test_protective_stop_reaches_the_executor_and_aborts(cup_plan_file, tmp_path
     assert "robot stop (protective stop)" in left.stderr
 
 
-def test_dry_run_never_calls_servoj(cup_plan_file, tmp_path):  # noqa: F811
-    plan = read_plan(cup_plan_file)
+def test_dry_run_never_calls_servoj(cup_plan_path, tmp_path):
+    plan = read_plan(cup_plan_path)
     plan.phases = plan.phases[:4]  # to the pick: move, approach, grip, lift
     path = write_plan(plan, tmp_path / "short.json")
     bridges = []

@@ -15,7 +15,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 from fake_rtde import CallLog, env_for
 
 from executor.procs import free_port, stop_process
@@ -26,6 +25,8 @@ FAKE_RTDE = MOCKS / "fake_rtde.py"
 for _p in (REPO / "tests" / "executor", REPO / "tests" / "twin"):  # cup_plan, grasp_scripts
     if str(_p) not in sys.path:
         sys.path.insert(0, str(_p))
+
+from exec_helpers import RawClient  # noqa: E402 (one raw client for the twin and bridges)
 
 
 def raise_priority() -> None:
@@ -84,72 +85,6 @@ class BridgeProcess:
         return CallLog.load(self.log_path)
 
 
-class RawClient:
-    """A bare executor stand-in: hand-made setpoints, latest states, its liveliness token."""
-
-    def __init__(self, endpoints, prefix: str = "bicell"):
-        from twin import protocol as P
-        from twin.zenoh_cfg import open_session
-
-        self.P, self.prefix = P, prefix
-        self.session = open_session(connect=list(endpoints), connect_timeout_ms=10000)
-        self.states: dict = {}
-        self.cv = threading.Condition()
-        self.subs = [
-            self.session.declare_subscriber(
-                P.key(prefix, a, "state"), lambda s, a=a: self._on_state(a, s)
-            )
-            for a in ("left", "right")
-        ]
-        self.token = None
-
-    def _on_state(self, arm, sample):
-        s = self.P.decode_state(sample.payload.to_bytes())
-        with self.cv:
-            self.states[arm] = s
-            self.cv.notify_all()
-
-    def wait(self, pred, timeout: float = 10.0) -> bool:
-        deadline = time.monotonic() + timeout
-        with self.cv:
-            while not pred():
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    return False
-                self.cv.wait(min(left, 0.01))
-        return True
-
-    def state(self, arm: str = "left"):
-        assert self.wait(lambda: arm in self.states), f"no state from {arm}"
-        with self.cv:
-            return self.states[arm]
-
-    def declare_executor(self) -> None:
-        self.token = self.session.liveliness().declare_token(self.P.executor_alive_key(self.prefix))
-
-    def undeclare_executor(self) -> float:
-        t = time.monotonic()
-        self.token.undeclare()
-        self.token = None
-        return t
-
-    def put_servo(self, arm: str, buf: bytes) -> float:
-        t = time.monotonic()
-        self.session.put(self.P.key(self.prefix, arm, "servo"), buf)
-        return t
-
-    def servo(self, arm, session, seq, t, q, qd=None) -> float:
-        qd = np.zeros(6) if qd is None else np.asarray(qd, float)
-        sp = self.P.Servo(session, seq, t, np.asarray(q, float), qd)
-        return self.put_servo(arm, self.P.encode_servo(sp))
-
-    def close(self) -> None:
-        for h in (self.token, *self.subs):
-            if h is not None:
-                h.undeclare()
-        self.session.close()
-
-
 def stream(client: RawClient, arm, session, q0, t0, n, dq=None, seq0=1, period=0.002):
     """n setpoints on a drift-free 2 ms schedule from q0 moving dq per step; returns
     (last q, last seq, monotonic time of the last send)."""
@@ -205,26 +140,6 @@ EXEC = [sys.executable, "-m", "executor", "run"]
 #: the full-run tests tolerate a descheduled executor on a busy 2-core box; the 20 ms
 #: default setpoint timeout is what test_bridge_safety.py checks
 LOADED_BOX = ["--setpoint-timeout", "0.5"]
-
-
-@pytest.fixture(scope="module")
-def cup_plan_file(tmp_path_factory):
-    """Left picks the cup, carries it 12 cm, places it; right makes a small pan move."""
-    from cup_plan import build_cup_plan
-
-    path = tmp_path_factory.mktemp("bridge-plan") / "plan.json"
-    build_cup_plan(path)
-    return path
-
-
-@pytest.fixture(scope="module")
-def cup_handover_plan_file(tmp_path_factory):
-    """The whole sequence: pick, handover, regrasp, place on the task's target (23 s)."""
-    from cup_plan import build_cup_handover_plan
-
-    path = tmp_path_factory.mktemp("bridge-plan") / "handover.json"
-    build_cup_handover_plan(path)
-    return path
 
 
 def run_executor(plan_path, bridges, tmp_path, timeout=120, stale_ms=1000):
