@@ -9,6 +9,17 @@ import platform
 from pathlib import Path
 
 
+def atomic_save_torch(path: str | Path, obj) -> Path:
+    """torch.save(obj) to path atomically (serialised in memory, then atomic_write)."""
+    import io
+
+    import torch
+
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    return atomic_write(path, buf.getvalue())
+
+
 def atomic_write(path: str | Path, data: bytes | str) -> Path:
     """Write data (bytes, or text as UTF-8) to path atomically; create parent folders.
 

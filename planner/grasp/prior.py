@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from twin.files import atomic_save_torch
+
 from . import representation as rep
 from .networks import GraspDiscriminatorNet, NetConfig, NoisePredictor
 from .scheduler import DDPMScheduler
@@ -65,7 +67,8 @@ class GraspPrior:
 
     def save(self, path: str | Path = PRIOR_CKPT, **meta) -> None:
         sd = {k: v.half() if v.is_floating_point() else v for k, v in self.net.state_dict().items()}
-        torch.save(
+        atomic_save_torch(
+            path,
             {
                 "config": self.net.cfg.to_dict(),
                 "T": self.net.T,
@@ -76,7 +79,6 @@ class GraspPrior:
                 "state_dict": sd,
                 "meta": meta,
             },
-            path,
         )
 
     # -- the diffusion interface ---------------------------------------------------------
@@ -183,7 +185,7 @@ class Discriminator:
 
     def save(self, cfg: NetConfig, path: str | Path = DISC_CKPT, **meta) -> None:
         sd = {k: v.half() if v.is_floating_point() else v for k, v in self.net.state_dict().items()}
-        torch.save({"config": cfg.to_dict(), "state_dict": sd, "meta": meta}, path)
+        atomic_save_torch(path, {"config": cfg.to_dict(), "state_dict": sd, "meta": meta})
 
     def logits(self, P: torch.Tensor, T: torch.Tensor) -> torch.Tensor:
         """P (N, 3), T (B, 4, 4) torch, object frame -> logits (B,), differentiable in T."""

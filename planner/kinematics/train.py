@@ -21,7 +21,7 @@ from planner.kinematics.losses import subnet_loss
 from planner.kinematics.network import SubnetConfig, SubnetMLP
 from planner.kinematics.pose import pose9d
 from planner.kinematics.subnetik import DEFAULT_CHECKPOINT, SubnetIK
-from twin.files import machine
+from twin.files import atomic_save_torch, machine
 
 
 class Pool:
@@ -56,11 +56,8 @@ def make_batch(rng, reach: Pool, n_r: int, unreach: Pool, n_u: int):
 
 
 def save(net: SubnetMLP, path: Path, meta: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
     state = {k: v.detach().clone() for k, v in net.state_dict().items()}
-    tmp = path.with_suffix(".tmp")
-    torch.save({"config": net.cfg.to_dict(), "state_dict": state, "meta": meta}, tmp)
-    tmp.replace(path)
+    atomic_save_torch(path, {"config": net.cfg.to_dict(), "state_dict": state, "meta": meta})
 
 
 def main(argv=None) -> int:

@@ -39,3 +39,14 @@ def test_write_results_pair(tmp_path):
     assert (tmp_path / "r" / "demo_bench.md").read_text() == "# d\n"
     m = machine("torch threads 1")
     assert "cores" in m and m.endswith("torch threads 1")
+
+
+def test_atomic_save_torch_round_trip(tmp_path):
+    import torch
+
+    from twin.files import atomic_save_torch
+
+    p = atomic_save_torch(tmp_path / "ck" / "m.pt", {"w": torch.arange(3.0), "meta": {"a": 1}})
+    ck = torch.load(p, weights_only=False)
+    assert torch.equal(ck["w"], torch.arange(3.0)) and ck["meta"] == {"a": 1}
+    assert [x.name for x in p.parent.iterdir()] == ["m.pt"]
