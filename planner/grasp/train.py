@@ -140,14 +140,16 @@ def tune_sampling(
 
     tcp = gripper_geometry().tcp_z
     val = list(range(0, len(recs), 24))[:10]
+    # per object, once: its labeller (it builds a MuJoCo check scene) and reference positives
+    labs = {j: GraspLabeler(objs[j]) for j in val}
+    refs = {j: recs[j]["T"][recs[j]["y"] & (recs[j]["kind"] == 0)] for j in val}
     rows = []
     for ns, k in grid:
         cov, touch = [], []
         for j in val:
-            r, lab = recs[j], GraspLabeler(objs[j])
-            T = prior.sample(r["cloud"], n, seed=j, noise_scale=ns, refine_steps=k)
-            cov.append(coverage(r["T"][r["y"] & (r["kind"] == 0)], T, at=tcp))
-            pen, miss = lab.penetration_miss(T)
+            T = prior.sample(recs[j]["cloud"], n, seed=j, noise_scale=ns, refine_steps=k)
+            cov.append(coverage(refs[j], T, at=tcp))
+            pen, miss = labs[j].penetration_miss(T)
             touch.append(float((~pen & ~miss).mean()))
         rows.append({"noise_scale": ns, "refine_steps": k, "coverage": float(np.mean(cov)),
                      "touch": float(np.mean(touch))})  # fmt: skip
