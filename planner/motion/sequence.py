@@ -106,6 +106,23 @@ def held_width(T_grasp_object: np.ndarray, P_object: np.ndarray) -> float:
     return float(min(g.stroke, 2 * np.abs(P[inside, 0]).max()))
 
 
+def pregrasp_width(held_w: float, cfg: MotionConfig, stroke: float | None = None) -> float:
+    """[m] the opening before a grasp whose held width is held_w: the motion opens to it
+    before the pick and the regrasp; the selection filter checks the pre-poses with it."""
+    stroke = gripper_geometry().stroke if stroke is None else stroke
+    return float(min(stroke, held_w + cfg.pregrasp_clearance))
+
+
+def release_widths(held_w: float, cfg: MotionConfig, stroke: float | None = None) -> list:
+    """[m] the openings a release tries, widest first: held width + release_clearance, then
+    narrower ones down to 2 mm past the held width (clear of the other gripper at the
+    handover, of a bin wall at the place). The motion opens to the first that is free; the
+    selection filter checks the same list."""
+    stroke = gripper_geometry().stroke if stroke is None else stroke
+    extra = (cfg.release_clearance, 0.015, 0.01, 0.007, 0.004, 0.002)
+    return [float(min(stroke, held_w + e)) for e in extra]
+
+
 def _offset(T: np.ndarray, back: float = 0.0, up: float = 0.0) -> np.ndarray:
     """T moved `back` [m] against its approach axis (-z) and `up` [m] along world z; works on
     one (4, 4) pose or a batch (..., 4, 4)."""
@@ -444,10 +461,7 @@ class SequencePlanner:
         after the place), the widest of a few narrower ones (down to 2 mm past the held
         width) that is free.
         """
-        held_w = self.width[arm]
-        widths = [held_w + self.cfg.release_clearance, held_w + 0.015, held_w + 0.01,
-                  held_w + 0.007, held_w + 0.004, held_w + 0.002]  # fmt: skip
-        widths = [float(min(self.open_w, w)) for w in widths]
+        widths = release_widths(self.width[arm], self.cfg, self.open_w)
         held = self.held if self.held is None or self.held.arm != arm else None
         for w in widths:
             ctx = self._context() | {"held": held, "width": dict(self.width) | {arm: w}}
@@ -573,7 +587,7 @@ class SequencePlanner:
         )
         for arm, T_g, T_o, what in ((H, key.pk, T_init, "pick"), (R, key.pl, T_target, "regrasp")):
             w = held_width(np.linalg.inv(T_g) @ T_o, self.P_object)
-            self.release(arm, f"{arm} open for {what}", min(self.open_w, w + c.pregrasp_clearance))
+            self.release(arm, f"{arm} open for {what}", pregrasp_width(w, c, self.open_w))
         # pick
         q_pk = self.key_config(H, key.pk, "pk", q_given=qk.get("pk"))
         keys["pk"] = {H: q_pk}
