@@ -14,6 +14,11 @@ from twin.servo import JointServo, response_from_cell
 #: [rad/s^2] acceleration limit of the servo's own profile for large setpoint jumps
 SERVO_AMAX = np.array([6.0, 6.0, 8.0, 12.0, 12.0, 12.0])
 GRIPPER_CLOSE_CMD = -0.02  #: [m] commanded past closed so the pads squeeze at the force limit
+#: collision flags the twin's physics runs with (docs/realtime.md, "The twin's servo"): multi-
+#: point convex collision (multiccd) is off: on a convex mesh resting on a thin cylinder (a
+#: suite stand's plate) it produced contacts 42 mm deep for one step, which launched a placed
+#: bottle off its stand at 1.2 m/s (suite_easy_12); single-point convex contacts do not
+DISABLE_FLAGS = int(mujoco.mjtDisableBit.mjDSBL_MULTICCD)
 
 
 def site_pose(data: mujoco.MjData, site: int) -> np.ndarray:
@@ -38,6 +43,7 @@ class Twin:
     def __init__(self, task, cell=None, scene: Scene | None = None):
         self.scene = scene if scene is not None else build_scene(task, cell)
         self.model = self.scene.model
+        self.model.opt.disableflags |= DISABLE_FLAGS
         self.data = mujoco.MjData(self.model)
         self.dt = float(self.model.opt.timestep)
         cell = self.scene.cell  # its `servo:` section, if any (calibration writes it)
@@ -130,13 +136,20 @@ class Twin:
 
     # --- time ----------------------------------------------------------------------------
     def step(self, n: int = 1) -> None:
-        """Advance n periods of 2 ms, updating the servo references each period."""
-        d = self.data
+        """Advance n periods of 2 ms, updating the servo references each period.
+
+        A period's reference (q_ref, qd_ref) is where the joint is to be at the END of the
+        period, as servoJ's target with t = 2 ms: the joint servo is given the reference at
+        the period's start, q_ref - qd_ref * dt, with qd_ref as feed-forward (the actuator
+        inputs are constant over a physics step). Given q_ref itself, a joint on its
+        trajectory ended each period one period ahead of its setpoint (6 mrad at 3 rad/s),
+        which the executor read as tracking error."""
+        d, dt = self.data, self.dt
         for _ in range(n):
             for a in ARMS:
                 ix = self.scene.arms[a]
                 q_ref, qd_ref = self.servos[a].update()
-                d.ctrl[ix.act_pos] = q_ref
+                d.ctrl[ix.act_pos] = q_ref - qd_ref * dt
                 d.ctrl[ix.act_vel] = qd_ref
             mujoco.mj_step(self.model, d)
 

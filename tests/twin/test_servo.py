@@ -46,3 +46,26 @@ def test_held_pose_against_gravity_away_from_home(twin):
     twin.set_q("left", q)
     twin.step(1000)
     assert np.abs(twin.get_q("left") - q).max() < 1e-3
+
+
+def test_streamed_ramp_ends_each_period_at_its_setpoint(twin):
+    """servoJ's t = 2 ms: a setpoint is where the joint is at the end of its period. A wrist
+    streamed at 2.9 rad/s (0.95 x its limit) with its velocity as feed-forward ends every
+    period within 0.1 mrad of that period's setpoint once on speed (0.6 mrad while
+    accelerating at 3.6 rad/s^2) (given the setpoint as
+    the reference at the period's start, it ended one period ahead: 5.8 mrad)."""
+    twin.reset()
+    twin.step(25)
+    arm, j, v, dt = "left", 5, 2.9, twin.dt
+    q = twin.get_q(arm)
+    qd = np.zeros(6)
+    errs = []
+    for k in range(1, 600):
+        vk = v * min(1.0, k / 400)  # 0.8 s ramp to speed (3.6 rad/s^2), then constant
+        qd[j] = vk
+        q[j] += vk * dt
+        twin.command(arm, q, qd)
+        twin.step()
+        errs.append(abs(twin.get_q(arm)[j] - q[j]))
+    assert max(errs[450:]) < 1e-4, f"{max(errs[450:]) * 1000:.2f} mrad"
+    assert max(errs) < 6e-4, f"{max(errs) * 1000:.2f} mrad during the ramp"
