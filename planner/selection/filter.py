@@ -11,8 +11,11 @@ reachable and free with the holding arm at HO: the motion generator starts the r
 Every other pose the motion visits (`pre_poses()` of planner.motion.sequence, from the same
 MotionConfig the motion uses) is checked too, on the IK branch nearest its key
 configuration (the branch the motion's straight moves stay on): pre-pick and lift (stage
-`pk_pre`), pre-place, the place pose `place_clearance` up and the place retreat (`pl_pre`),
-the holding arm's retreat after the handover (`ho_pre`). A tuple the filter approves can be
+`pk_pre`; the pick also with the fingers closed on the object, where the lift starts),
+pre-place, the place pose `place_clearance` up and the place retreat (`pl_pre`),
+the holding arm's retreat after the handover (`ho_pre`). At the handover both grippers
+closed on the object, then the holding one opened to the first free opening of the
+motion's `release_widths` (stage `rg_collision` when none is). A tuple the filter approves can be
 planned from the configurations it returns.
 
 The checks come per grasp (`pick_check`, `place_check`: they depend on one grasp and one
@@ -31,7 +34,7 @@ import numpy as np
 from planner.kinematics import AnalyticIK
 from planner.motion.collision import CellChecker, Held
 from planner.motion.keyconfig import wrapped_l1
-from planner.motion.sequence import MotionConfig, held_width, pre_poses
+from planner.motion.sequence import MotionConfig, held_width, pre_poses, release_widths
 from twin.gripper import gripper_geometry
 from twin.scene import Scene
 
@@ -128,6 +131,10 @@ class TupleFilter:
         self.checker.set_state({**state, arm: q}, **ctx)
         return None if self.checker.collides() else q
 
+    def _free(self, arm, q, state, ctx) -> bool:
+        self.checker.set_state({**state, arm: q}, **ctx)
+        return not self.checker.collides()
+
     # --- per grasp ---------------------------------------------------------------------
     def pick_ik(self, arm: str, pk: np.ndarray) -> dict:
         """The IK solutions a pick check needs for poses pk (N, 4, 4) of arm."""
@@ -161,10 +168,13 @@ class TupleFilter:
         if not self.check_pre_poses:
             return GraspCheck(arm, br, w, G)
         ctx_lift = {"width": {arm: w, other: self.stroke}, "held": Held(arm, G)}
+        # the fingers closed on the object at the pick (the lift starts there): pads that
+        # close past a support plate's edge or into a bin wall are caught here, not by motion
         good = [
             q
             for q in br
-            if self._nearest_free(arm, sol["prepick"], i, q, state, ctx) is not None
+            if self._free(arm, q, state, ctx_lift)
+            and self._nearest_free(arm, sol["prepick"], i, q, state, ctx) is not None
             and self._nearest_free(arm, sol["lift"], i, q, state, ctx_lift) is not None
         ]
         if not good:
@@ -209,6 +219,21 @@ class TupleFilter:
         return GraspCheck(arm, good, w, G)
 
     # --- per tuple ---------------------------------------------------------------------
+    def _handover_release(self, H, R, q_ho, q_rg, w_pk, w_pl, G_pk, G_pl) -> float | None:
+        """At the handover (H at q_ho, R at q_rg): both grippers closed on the object (R has
+        gripped, H still holds), then H's release opening with R holding: the first free of
+        the motion's release_widths -> that opening, or None when the grippers touch (the
+        fingers of the two grippers side by side on a small object)."""
+        q = {H: q_ho, R: q_rg}
+        self.checker.set_state(q, width={H: w_pk, R: w_pl}, held=Held(H, G_pk))
+        if self.checker.collides():
+            return None
+        for w in release_widths(w_pk, self.motion, self.stroke):
+            self.checker.set_state(q, width={H: w, R: w_pl}, held=Held(R, G_pl))
+            if not self.checker.collides():
+                return w
+        return None
+
     def _first_free(self, arm, sol, j, q_ref, state, ctx, n: int = 1, tries: int = 8) -> list:
         """Up to n free IK branches of row j among the `tries` nearest q_ref (checked nearest
         first)."""
@@ -269,22 +294,27 @@ class TupleFilter:
         # receiving arm: the least travel RG -> PL (the method's smoothness, Traj delta), then
         # home -> pre-RG -> RG as the tie-breaker (measured on the paper table: minimising the
         # plain sum raised Traj delta by ~1.3 rad for ~0.4 rad less travel to the handover)
-        q_prerg, q_rg, q_pl = min(
+        ranked = sorted(
             ((p, a, b) for p in br_pre for a in br_rg for b in place.branches),
             key=lambda t: l1(t[1], t[2]) + 0.1 * (l1(home[R], t[0]) + l1(t[0], t[1])),
         )
+        w_rel = None
+        for cand in ranked:
+            w_rel = self._handover_release(H, R, q_ho, cand[1], w_pk, w_pl, G_pk, place.G)
+            if w_rel is not None:
+                q_prerg, q_rg, q_pl = cand
+                break
+        if w_rel is None:
+            return None, "rg_collision"
         if self.check_pre_poses and ret_sol is not None:
             # after the handover: R holds the object at RG, H opened backs off from HO
-            ctx_ret = {
-                "width": {H: min(self.stroke, w_pk + self.motion.release_clearance), R: w_pl},
-                "held": Held(R, place.G),
-            }
+            ctx_ret = {"width": {H: w_rel, R: w_pl}, "held": Held(R, place.G)}
             if self._nearest_free(H, ret_sol, j, q_ho, {R: q_rg}, ctx_ret) is None:
                 return None, "ho_pre"
         return {"pk": q_pk, "ho": q_ho, "prerg": q_prerg, "rg": q_rg, "pl": q_pl}, None
 
     def _tuple_fast(self, H, R, pick, place, ho_sol, j, rg_sol, prerg_sol, ret_sol):
-        home, c = self.home, self.motion
+        home = self.home
         held = Held(H, pick.G)
         w_pk, w_pl = pick.width, place.width
         q_pk = pick.branches[0]
@@ -300,23 +330,24 @@ class TupleFilter:
         best = None
         for q_ho in br_ho:
             for q_pl in place.branches[:2]:
-                br_rg = self._first_free(R, rg_sol, j, q_pl, {H: q_ho}, ctx_rg, tries=3)
-                if not br_rg:
-                    continue
-                br_pre = self._first_free(R, prerg_sol, j, br_rg[0], {H: q_ho}, ctx_rg, tries=2)
-                if br_pre:
-                    best = (q_ho, br_rg[0], br_pre[0], q_pl)
+                br_rg = self._first_free(R, rg_sol, j, q_pl, {H: q_ho}, ctx_rg, n=2, tries=3)
+                for q_rg in br_rg:
+                    w_rel = self._handover_release(H, R, q_ho, q_rg, w_pk, w_pl, pick.G, place.G)
+                    if w_rel is None:
+                        continue
+                    br_pre = self._first_free(R, prerg_sol, j, q_rg, {H: q_ho}, ctx_rg, tries=2)
+                    if br_pre:
+                        best = (q_ho, q_rg, br_pre[0], q_pl, w_rel)
+                        break
+                if best is not None:
                     break
             if best is not None:
                 break
         if best is None:
             return None, "rg_collision"
-        q_ho, q_rg, q_prerg, q_pl = best
+        q_ho, q_rg, q_prerg, q_pl, w_rel = best
         if self.check_pre_poses and ret_sol is not None:
-            ctx_ret = {
-                "width": {H: min(self.stroke, w_pk + c.release_clearance), R: w_pl},
-                "held": Held(R, place.G),
-            }
+            ctx_ret = {"width": {H: w_rel, R: w_pl}, "held": Held(R, place.G)}
             if self._nearest_free(H, ret_sol, j, q_ho, {R: q_rg}, ctx_ret) is None:
                 return None, "ho_pre"
         return {"pk": q_pk, "ho": q_ho, "prerg": q_prerg, "rg": q_rg, "pl": q_pl}, None

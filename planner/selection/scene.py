@@ -49,6 +49,7 @@ from planner.selection.energies import (
     sphere_centres,
 )
 from planner.selection.filter import STAGES, GraspCheck, l1
+from planner.selection.geomsdf import PrimitiveSDF, finger_points
 from planner.selection.resample import Particles
 from planner.selection.sampler import SamplerConfig, SceneConfig
 from planner.selection.sdf import build_screen_sdf
@@ -59,6 +60,12 @@ USES = ("pick", "place")
 LINK_RADIUS = 0.045
 #: [m] clearance the proposals are steered to keep from the scene SDF
 SCREEN_MARGIN = 0.01
+#: [m] surface-point spacing on the finger boxes for the closed-finger screen
+FINGER_SPACING = 0.008
+#: [m] closed fingers deeper than this in a primitive fixture are rejected before pairing
+#: (the exact check allows 0.5 mm); those within FINGER_MARGIN of one are checked last
+FINGER_TOL = 0.001
+FINGER_MARGIN = 0.002
 
 
 def _np64(T: torch.Tensor) -> np.ndarray:
@@ -127,19 +134,33 @@ class SceneSelection:
         self.P_obj = torch.as_tensor(P, dtype=torch.float32)
         self.clearance: dict[str, np.ndarray] = {}  #: use -> screen clearance per proposal
         self.sdf = build_screen_sdf(per.P_scene, lo, hi, voxel=0.02)
+        # exact distances to the primitive fixtures for the closed fingers (mm matter there)
+        task = self.ctx.scene.task
+        self.prim = {u: PrimitiveSDF(self.ctx.scene, near=T[:3, 3]) for u, T in
+                     zip(USES, (task.T_world_object_init, task.T_world_object_target))}  # fmt: skip
+        fp, side = finger_points(FINGER_SPACING)
+        self.finger_pts = torch.as_tensor(fp, dtype=torch.float32)
+        self.finger_side = torch.as_tensor(side, dtype=torch.float32)
+        # the closed fingers are checked where they close: at the pick, and at the place
+        # pose `place_clearance` above the target, where motion releases
+        self.T_close = {"pick": self.ctx.T_init.clone(), "place": self.ctx.T_target.clone()}
+        self.T_close["place"][2, 3] += self.s.motion.place_clearance
 
     # --- 1. proposals ------------------------------------------------------------------
-    def screen_energy(self, G: torch.Tensor, T_obj: torch.Tensor) -> torch.Tensor:
-        """Cheap differentiable energy (n,) of object-frame grasps G (n, 4, 4) with the object
-        at T_obj: gripper + wrist sphere penetration of the scene SDF at the grasp and 10 cm
-        back along its approach (the pre-pose), squared in units of the 1 cm margin, plus the
-        gripper's (pads excepted) penetration of the object itself (else steering out of
-        the table steers into the object)."""
+    def screen_energy(self, G: torch.Tensor, use: str) -> torch.Tensor:
+        """Cheap energy (n,) of object-frame grasps G (n, 4, 4) as picks (object at T_init)
+        or places (at T_target): gripper + wrist sphere penetration of the scene SDF at the
+        grasp and 10 cm back along its approach (the pre-pose), squared in units of the 1 cm
+        margin, plus the gripper's (pads excepted) penetration of the object itself (else
+        steering out of the table steers into the object), plus the closed fingers' depth in
+        a primitive fixture (finger_clearance; not differentiated)."""
         S = self.ctx.spheres
+        T_obj = self.ctx.T_init if use == "pick" else self.ctx.T_target
         T = T_obj @ G
         back = T.clone()
         back[:, :3, 3] = T[:, :3, 3] - self.s.motion.pregrasp_offset * T[:, :3, 2]
         e = object_penetration(self.ctx, G, self.params) + self.fit_energy(G)
+        e = e + (torch.relu(FINGER_MARGIN - self.finger_clearance(G, use)) / 0.01).pow(2)
         for P in (T, back):
             d = self.sdf(sphere_centres(P, S)) - S[:, 3]
             e = e + (torch.relu(SCREEN_MARGIN - d) / 0.01).pow(2).sum(-1)
@@ -147,28 +168,46 @@ class SceneSelection:
 
     params = EnergyParams()
 
+    def _span(self, G: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(half the object span between the pads (n,), whether the pads close on anything
+        (n,)) for grasps G (n, 4, 4, object frame), from the object cloud."""
+        g = gripper_geometry()
+        Ginv = torch.linalg.inv(G.detach())
+        Pg = self.P_obj @ Ginv[:, :3, :3].transpose(1, 2) + Ginv[:, None, :3, 3]  # (n, M, 3)
+        hy, hz = float(g.pad_half_size[1]), float(g.pad_half_size[2])
+        inside = (Pg[..., 1].abs() <= hy) & ((Pg[..., 2] - g.pad_center_z).abs() <= hz)
+        span = torch.where(inside, Pg[..., 0].abs(), torch.zeros_like(Pg[..., 0])).amax(-1)
+        return span, inside.any(-1)
+
     def fit_energy(self, G: torch.Tensor) -> torch.Tensor:
         """4 (n,) for grasps G (n, 4, 4, object frame) whose pads close on nothing or whose
         object span between the pads exceeds the stroke (the labels' `miss` / `too_wide`),
         else 0: the SDF energy alone steers the cup's picks onto grasps across its rim."""
-        g = gripper_geometry()
-        P = self.P_obj
-        Ginv = torch.linalg.inv(G.detach())
-        Pg = P @ Ginv[:, :3, :3].transpose(1, 2) + Ginv[:, None, :3, 3]  # (n, M, 3) grasp
-        hy, hz = float(g.pad_half_size[1]), float(g.pad_half_size[2])
-        inside = (Pg[..., 1].abs() <= hy) & ((Pg[..., 2] - g.pad_center_z).abs() <= hz)
-        span = torch.where(inside, Pg[..., 0].abs(), torch.zeros_like(Pg[..., 0])).amax(-1)
-        bad = ~inside.any(-1) | (2 * span > g.stroke - 0.005)
+        span, hit = self._span(G)
+        bad = ~hit | (2 * span > gripper_geometry().stroke - 0.005)
         return 4.0 * bad.to(G.dtype)
+
+    def finger_clearance(self, G: torch.Tensor, use: str) -> torch.Tensor:
+        """Least distance [m] (n,) of the fingers, closed on the object, to the primitive
+        fixtures (negative: inside one) for object-frame grasps G (n, 4, 4) where they
+        close (`T_close[use]`): a fingertip under a plate's edge at the pick, or into the
+        target's support at the place, reads below zero."""
+        G = G.detach().to(torch.float32)
+        span, _ = self._span(G)
+        w = (2 * span).clamp(max=gripper_geometry().stroke)
+        pts = self.finger_pts[None].repeat(len(G), 1, 1)
+        pts[..., 0] += self.finger_side[None] * w[:, None] / 2
+        T = self.T_close[use] @ G
+        pw = pts @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
+        return self.prim[use](pw).amin(-1)
 
     def propose(self, sc: SceneConfig, seed: int) -> tuple[torch.Tensor, dict]:
         """(2P, 9) grasp vectors: rows 0..P-1 steered as picks, P..2P-1 as places."""
-        prior, feats, ctx = self.s.prior, self.s.sampler.feats, self.ctx
+        prior, feats = self.s.prior, self.s.sampler.feats
         sch = prior.scheduler
         P = sc.proposals
         gen = torch.Generator().manual_seed(int(seed))
         x = torch.randn(2 * P, prior.dim, generator=gen)
-        Tu = (ctx.T_init, ctx.T_target)
         pops = [Particles(P, sc.resample, gen) for _ in USES] if sc.resample is not None else None
         stats = {"resampled": 0, "degenerate": 0}
         with torch.no_grad():
@@ -182,7 +221,7 @@ class SceneSelection:
                     with torch.set_grad_enabled(sc.guide_step > 0):
                         x0.requires_grad_(sc.guide_step > 0)
                         G = prior.to_pose(x0, feats)
-                        E = torch.cat([self.screen_energy(G[u * P : (u + 1) * P], Tu[u])
+                        E = torch.cat([self.screen_energy(G[u * P : (u + 1) * P], USES[u])
                                        for u in range(2)])  # fmt: skip
                         g = torch.autograd.grad(E.sum(), [x0])[0] if sc.guide_step > 0 else None
                     if sc.guide_step > 0:
@@ -226,9 +265,16 @@ class SceneSelection:
         pp = pre_poses({"pk": T, "ho": T, "rg": T, "pl": T}, self.s.motion)
         T_pre = pp["prepick"] if use == "pick" else pp["preplace"]
         clr = np.minimum(self.sdf_clearance(T), self.sdf_clearance(T_pre))
+        T_obj = (self.ctx.T_init if use == "pick" else self.ctx.T_target).double().numpy()
+        G = np.linalg.inv(T_obj) @ T
+        fclr = self.finger_clearance(torch.as_tensor(G, dtype=torch.float32), use).numpy()
+        fingers = fclr < -FINGER_TOL
+        counts[f"{use}_fingers"] += int(fingers.sum())
+        # closed fingers that only just clear go after the clear grasps
+        clr = np.where(fclr < FINGER_MARGIN, np.minimum(clr, fclr), clr)
         self.clearance[use] = clr
-        free = clr > -sc.screen_tol
-        counts[f"{use}_sdf"] += int((~free).sum())
+        free = (clr > -sc.screen_tol) & ~fingers
+        counts[f"{use}_sdf"] += int((~free & ~fingers).sum())
         out = {}
         for arm in arms:
             idx = np.flatnonzero(free)

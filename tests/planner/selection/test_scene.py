@@ -109,11 +109,10 @@ def test_resampled_proposals_same_seed_same_result_and_fewer_collisions(cup):
     assert torch.equal(a, b) and not torch.equal(a, c)
     assert sa["resampled"] > 0
     plain, _ = ss.propose(SceneConfig(proposals=64, resample=None), 5)
-    T0 = cup.ctx.T_init
     feats = cup.sampler.feats
 
     def energy(x):
-        return ss.screen_energy(cup.prior.to_pose(x[:64], feats), T0).mean()
+        return ss.screen_energy(cup.prior.to_pose(x[:64], feats), "pick").mean()
 
     assert energy(a) < energy(plain)  # the picks are steered out of the table
 
@@ -252,3 +251,57 @@ def test_an_unreachable_target_ends_in_time_and_says_what_to_change(tmp_path):
     res = Planner(str(path), selector=sel).run(PlanConfig(attempts=1))
     assert not res.ok and res.exit_code == EXIT_INFEASIBLE == 4
     assert "out of reach" in res.reason and res.selection.mode == SCENE
+
+
+# --- closed fingers against the fixtures ---------------------------------------------------
+def test_primitive_sdf_is_exact_for_boxes_and_cylinders():
+    import mujoco
+
+    from planner.selection.geomsdf import PrimitiveSDF
+
+    sel = Selector("bridge_brick")
+    m = sel.ctx.scene.model
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    prim = PrimitiveSDF(sel.ctx.scene)
+    assert prim.covered and "table" in prim.names
+    g = m.geom("bin_wall_right")  # a 1 cm wall: what the 2 cm voxel grid cannot resolve
+    R, p, h = d.geom_xmat[g.id].reshape(3, 3), d.geom_xpos[g.id], m.geom_size[g.id]
+    local = np.array([[0, 0, 0], [h[0] + 0.004, 0, 0], [0, 0, h[2] + 0.03], [h[0] - 0.002, 0, 0]])
+    world = torch.as_tensor(local @ R.T + p, dtype=torch.float32)
+    got = prim(world).numpy()
+    # inside: minus the distance to the nearest face; outside: the distance to the box
+    np.testing.assert_allclose(got, [-min(h), 0.004, 0.03, -0.002], atol=2e-4)
+    assert float(prim(torch.tensor([[0.0, 0.3, -0.004]]))[0]) == pytest.approx(-0.004, abs=1e-4)
+
+
+def test_closed_fingers_under_the_support_are_screened_out_and_the_exact_check_agrees(cup):
+    """A top-down pick whose closed fingertips end 4 mm inside the table is rejected before
+    pairing (`pick_fingers`); 4 mm above the table it is not; the exact checker, fingers
+    closed at the same width, agrees on both."""
+    from planner.motion.collision import Held
+    from planner.motion.sequence import held_width
+    from twin.gripper import gripper_geometry
+
+    ss = SceneSelection(cup)
+    g = gripper_geometry()
+    tip = max(c[2] + h[2] for _n, c, h, side in g.boxes if side)  # fingertip along z
+    T0 = cup.ctx.scene.task.T_world_object_init
+    p = T0[:3, 3]
+    poses = [_down([p[0], p[1], tip + dz]) for dz in (-0.004, 0.004)]
+    counts = Counter()
+    ss.screen("pick", np.stack(poses), ["left"], SceneConfig(), counts)
+    assert counts["pick_fingers"] == 1
+    G = np.linalg.inv(T0) @ np.stack(poses)
+    clr = ss.finger_clearance(torch.as_tensor(G, dtype=torch.float32), "pick").numpy()
+    assert clr[0] == pytest.approx(-0.004, abs=1.5e-3) and clr[1] > 0.002
+    f = cup.filter
+    for T, deep in zip(poses, (True, False), strict=True):
+        Gi = np.linalg.inv(T) @ T0
+        w = held_width(Gi, f.P)
+        sol = f._ik("left", T[None])
+        free = f.checker.free_branches(
+            "left", sol.q[0], sol.ok[0], {"right": f.home["right"]},
+            width={"left": w, "right": f.stroke}, held=Held("left", Gi),
+        )  # fmt: skip
+        assert free.any() != deep

@@ -1,0 +1,113 @@
+"""Exact signed distance to the scene's static primitive geoms, batched in torch.
+
+The screen's voxel grid (planner.selection.sdf, 2 cm) cannot tell a fingertip 3 mm inside a
+12 mm stand plate from one 3 mm above it, and those are the grasps the exact check then
+rejects (closed fingers under a plate's edge at the pick, into the target support at the
+place). The scene's static collision geoms (table, plates, posts, walls, shelves) are boxes,
+cylinders, spheres, capsules or planes in almost every task file; their signed distances
+are closed form, so the screen can be exact for them at a few microseconds per thousand
+points. Geoms of other types (meshes, ellipsoids) are not covered: `covered` says whether
+every static geom was, and the screen keeps the voxel grid for the rest.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import torch
+
+_G = mujoco.mjtGeom
+PRIMITIVES = (_G.mjGEOM_BOX, _G.mjGEOM_CYLINDER, _G.mjGEOM_SPHERE, _G.mjGEOM_CAPSULE,
+              _G.mjGEOM_PLANE)  # fmt: skip
+
+
+@dataclass
+class _Group:
+    R: torch.Tensor  #: (G, 3, 3) geom-to-world rotations
+    p: torch.Tensor  #: (G, 3) geom positions (world)
+    size: torch.Tensor  #: (G, 3) MuJoCo sizes
+
+
+class PrimitiveSDF:
+    """Signed distance [m] from world points to the nearest static primitive geom of a
+    scene (negative inside). `PrimitiveSDF(scene)(p)` with p (..., 3) -> (...)."""
+
+    def __init__(self, scene, near: np.ndarray | None = None, radius: float = 0.35):
+        """near, radius: only the geoms that come within radius [m] of the point near (3,)
+        (all of them when near is None)."""
+        m = scene.model
+        d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        ids = np.asarray(scene.scene_geoms, int)
+        if near is not None:
+            far = np.linalg.norm(d.geom_xpos[ids] - np.asarray(near), axis=1) - m.geom_rbound[ids]
+            plane = m.geom_type[ids] == _G.mjGEOM_PLANE
+            ids = ids[(far <= radius) | plane]
+        self.covered = True
+        self.names: list[str] = []
+        groups: dict[int, list[int]] = {}
+        for g in ids:
+            t = int(m.geom_type[g])
+            if t not in PRIMITIVES:
+                self.covered = False
+                continue
+            groups.setdefault(t, []).append(int(g))
+            self.names.append(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(g)) or str(g))
+        self.groups: dict[int, _Group] = {}
+        for t, gs in groups.items():
+            self.groups[t] = _Group(
+                R=torch.as_tensor(d.geom_xmat[gs].reshape(-1, 3, 3), dtype=torch.float32),
+                p=torch.as_tensor(d.geom_xpos[gs], dtype=torch.float32),
+                size=torch.as_tensor(m.geom_size[gs], dtype=torch.float32),
+            )
+
+    def __call__(self, p: torch.Tensor) -> torch.Tensor:
+        lead = p.shape[:-1]
+        x = p.reshape(-1, 3).to(torch.float32)
+        best = torch.full((len(x),), 1e3)
+        for t, g in self.groups.items():
+            # points in each geom's frame: (G, P, 3) (row vectors: (x - p) R)
+            q = torch.matmul(x[None], g.R) - torch.matmul(g.p[:, None, :], g.R)
+            s = g.size[:, None, :]
+            if t == _G.mjGEOM_BOX:
+                e = q.abs() - s
+                out = torch.linalg.norm(e.clamp_min(0), dim=-1)
+                dist = out + e.amax(-1).clamp_max(0)
+            elif t == _G.mjGEOM_CYLINDER:
+                r = torch.linalg.norm(q[..., :2], dim=-1) - s[..., 0]
+                h = q[..., 2].abs() - s[..., 1]
+                e = torch.stack([r, h], -1)
+                dist = torch.linalg.norm(e.clamp_min(0), dim=-1) + e.amax(-1).clamp_max(0)
+            elif t == _G.mjGEOM_SPHERE:
+                dist = torch.linalg.norm(q, dim=-1) - s[..., 0]
+            elif t == _G.mjGEOM_CAPSULE:
+                z = q[..., 2].clamp(-s[..., 1], s[..., 1])
+                c = torch.stack([torch.zeros_like(z), torch.zeros_like(z), z], -1)
+                dist = torch.linalg.norm(q - c, dim=-1) - s[..., 0]
+            else:  # plane: the half-space below z = 0 of its frame
+                dist = q[..., 2]
+            best = torch.minimum(best, dist.amin(0))
+        return best.reshape(lead)
+
+
+def finger_points(spacing: float = 0.005) -> tuple[np.ndarray, np.ndarray]:
+    """Points (K, 3) on the surfaces of the gripper's finger and pad collision boxes (grasp
+    frame, pads touching at x = 0) and their side (K,): -1 left finger, +1 right; the
+    fingers at an opening w are the points with x += side * w / 2."""
+    from twin.gripper import gripper_geometry
+
+    pts, side = [], []
+    for _name, c, h, sd in gripper_geometry().boxes:
+        if sd == 0:
+            continue
+        c, h = np.asarray(c, float), np.asarray(h, float)
+        n = np.maximum(2, np.ceil(2 * h / spacing).astype(int) + 1)
+        axes = [np.linspace(-h[i], h[i], n[i]) for i in range(3)]
+        g = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        on_face = (np.abs(np.abs(g) - h) < 1e-9).any(1)
+        g = g[on_face] + c
+        pts.append(g)
+        side.append(np.full(len(g), float(sd)))
+    return np.concatenate(pts), np.concatenate(side)
