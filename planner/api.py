@@ -315,6 +315,7 @@ class Planner:
             }
             settings = {"mode": sel.mode, **sel.settings}
             cf, rg_cost, sel_s = sel.cf, sel.energies["regrasp"], sel.timings["total_s"]
+        scores["segments"] = dict(motion.planners)  # segment -> how it was planned
         plan = build_plan(self.scene, kp, motion, seed=seed, settings=settings, scores=scores)
         plan.metrics.update(
             self.grasp_scores(kp),

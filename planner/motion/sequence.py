@@ -70,6 +70,10 @@ class MotionConfig:
     line_tolerance: float = 0.005  #: [m] an approach may leave its straight line by this
     direct: bool = True  #: pick -> handover and regrasp -> place as one free move when free
     lift_heights: tuple = (0.03, 0.06)  #: [m] shorter lifts tried before lift_height
+    #: [m] when no lift is free (a ceiling or shelf over the object) the pick is extracted
+    #: the way the gripper came in: raised this much off its support and backed off along
+    #: the approach by pregrasp_offset (pre_poses()["extract"]), then planned to HO
+    extract_lift: float = 0.01
     shortcut_iters: int = 40  #: random shortcuts after the greedy pass on planner paths
     #: the batched sphere pre-check in front of the exact check on dense checks; off by
     #: default: on this cell's queries it rejected no state the exact check had to (what
@@ -138,6 +142,8 @@ def pre_poses(key: KeyPoses | dict, cfg: MotionConfig) -> dict[str, np.ndarray]:
     use this function. Works on single poses (4, 4) or batches (N, 4, 4).
 
     prepick / prerg: the grasp backed off along its approach; lift: the pick raised;
+    extract: the pick backed off along its approach, just off its support; short_lifts: the
+    pick raised by each of lift_heights (a list, highest first);
     ho_retreat: the holding gripper backed off after the handover; place: the place pose
     `place_clearance` above the target; preplace: from above, straight above it, from the
     side (a shelf), backed off along the approach just above the support.
@@ -152,6 +158,9 @@ def pre_poses(key: KeyPoses | dict, cfg: MotionConfig) -> dict[str, np.ndarray]:
     return {
         "prepick": _offset(k["pk"], back=cfg.pregrasp_offset),
         "lift": _offset(k["pk"], up=cfg.lift_height),
+        "extract": _offset(k["pk"], back=cfg.pregrasp_offset, up=cfg.extract_lift),
+        # the shorter lifts, highest first: a list of poses (or batches)
+        "short_lifts": [_offset(k["pk"], up=h) for h in sorted(cfg.lift_heights, reverse=True)],
         "prerg": _offset(k["rg"], back=cfg.pregrasp_offset),
         "ho_retreat": _offset(k["ho"], back=cfg.retreat_offset),
         "place": place,
@@ -209,9 +218,7 @@ class SequencePlanner:
             self.checker.set_state({arm: self.q[arm], other: q_other}, **ctx)
             self.pre.context()
 
-        def free(q6):
-            self.checker.set_state({arm: q6, other: q_other}, **ctx)
-            return not self.checker.collides()
+        free = self.checker.arm_free_fn(arm, {arm: self.q[arm], other: q_other}, **ctx)
 
         def free_many(Q, pre: bool = True):
             """All of Q (N, 6) free, coarse to fine (every 8th sample first: a blocked path is
@@ -411,6 +418,28 @@ class SequencePlanner:
                 return (arm, to_ho, f"{arm} lift -> handover")
         return None
 
+    def _lift_or_extract(self, arm: str, T_pk, pp: dict, q_ho) -> tuple:
+        """The full lift; when it collides (a ceiling, a shelf over the object), the first
+        free of: the pick extracted back along its approach (pre_poses()["extract"]), the
+        shorter lifts; each followed by a planned move to q_ho (parallel())."""
+        name = f"{arm} lift"
+        tries = [("lift", pp["lift"], False, f"{arm} lift -> handover")]
+        tries.append(("extract", pp["extract"], True, f"{arm} extract -> handover"))
+        hs = sorted(self.cfg.lift_heights, reverse=True)
+        for h, T_up in zip(hs, pp["short_lifts"], strict=True):
+            tries.append((f"lift {h * 100:.0f} cm", T_up, False, tries[0][3]))
+        first_err = None
+        for what, T1, line, to_ho in tries:
+            try:
+                self.cartesian(arm, T_pk, T1, "lift", name, line=line)
+            except MotionError as e:
+                first_err = first_err or e
+                continue
+            if what != "lift":
+                self.planners[name] = f"{self.planners.get(name, '')}, {what}".lstrip(", ")
+            return (arm, q_ho, to_ho)
+        raise first_err
+
     def retreat(self, arm: str, T0, T1, name: str) -> None:
         """A retreat after a release (no line needed); when blocked (the other gripper next to
         the fingers, the arm's own wrist within clearance), no retreat: the free move that
@@ -549,13 +578,8 @@ class SequencePlanner:
             self.pre.context()
         if self.cfg.sphere_precheck and self.pre.rejects({a1: Q1, a2: Q2}).any():
             return False
-        for i in np.concatenate(
-            [np.arange(0, n, 8), np.setdiff1d(np.arange(n), np.arange(0, n, 8))]
-        ):
-            self.checker.set_state({a1: Q1[i], a2: Q2[i]}, **ctx)
-            if self.checker.collides():
-                return False
-        return True
+        free = self.checker.arm_free_fn((a1, a2), {a1: Q1[0], a2: Q2[0]}, **ctx)
+        return all(free(Q1[i], Q2[i]) for i in coarse_first(n))
 
     # --- the sequence --------------------------------------------------------------------
     def plan(
@@ -613,8 +637,7 @@ class SequencePlanner:
         else:  # a short lift that frees the straight move to HO, else the full lift
             first = self._short_lift(H, key.pk, q_ho, c.lift_heights)
             if first is None:
-                self.cartesian(H, key.pk, pp["lift"], "lift", f"{H} lift", line=False)
-                first = (H, q_ho, f"{H} lift -> handover")
+                first = self._lift_or_extract(H, key.pk, pp, q_ho)
         self.parallel(first, (R, q_prerg, f"{R} home -> pre-regrasp"), "both arms to the handover")
         self.cartesian(R, pp["prerg"], key.rg, "approach", f"{R} approach regrasp", q_end=q_rg)
         self.handover_release(H, R, key.rg, f"{H} release (handover)")

@@ -139,8 +139,11 @@ class TupleFilter:
     def pick_ik(self, arm: str, pk: np.ndarray) -> dict:
         """The IK solutions a pick check needs for poses pk (N, 4, 4) of arm."""
         pp = pre_poses({"pk": pk, "ho": pk, "rg": pk, "pl": pk}, self.motion)
-        return {"pk": self._ik(arm, pk), "prepick": self._ik(arm, pp["prepick"]),
-                "lift": self._ik(arm, pp["lift"])}  # fmt: skip
+        out = {"pk": self._ik(arm, pk), "prepick": self._ik(arm, pp["prepick"])}
+        # the ways motion takes the object off its support, any of which will do: the lift,
+        # the extraction back along the approach, the shorter lifts
+        out["lift"] = [self._ik(arm, T) for T in (pp["lift"], pp["extract"], *pp["short_lifts"])]
+        return out
 
     def place_ik(self, arm: str, pl: np.ndarray) -> dict:
         pp = pre_poses({"pk": pl, "ho": pl, "rg": pl, "pl": pl}, self.motion)
@@ -175,7 +178,10 @@ class TupleFilter:
             for q in br
             if self._free(arm, q, state, ctx_lift)
             and self._nearest_free(arm, sol["prepick"], i, q, state, ctx) is not None
-            and self._nearest_free(arm, sol["lift"], i, q, state, ctx_lift) is not None
+            and any(
+                self._nearest_free(arm, s_up, i, q, state, ctx_lift) is not None
+                for s_up in sol["lift"]
+            )  # fmt: skip
         ]
         if not good:
             return GraspCheck(arm, [], w, G, "pk_pre")

@@ -41,7 +41,7 @@ class SceneConfig:
     #: (N = pairs, and at least 64)
     proposals: int = 384
     keep: int = 40  #: screened grasps checked exactly per use (pick / place) and arm
-    handovers: int = 6  #: handover candidates per (pick, place) pair
+    handovers: int = 12  #: handover candidates per (pick, place) pair (6 -> 12: 4 % less travel)
     cf_target: int = 40  #: stop adding batches once this many tuples are feasible
     #: [s] once a tuple is feasible, no further batch starts after this (on an idle machine
     #: the batches, not the clock, decide, so a seed gives the same selection)
@@ -50,10 +50,19 @@ class SceneConfig:
     #: no feasible tuple ends within it, plus the batch under way)
     max_time_s: float = 10.0
     max_batches: int = 3
+    #: a use (pick or place) with no exact-feasible grasp after a batch has this many times
+    #: more of its screened grasps scored and checked exactly in the next (measured on two
+    #: suite tasks whose places were blocked but for 1 in 300 grasps: x4 found them)
+    starved_boost: int = 4
     #: cell: only the cell config's (holding, receiving) roles; prefer: both assignments
     #: scored, the cell's get `role_bonus` in the ranking; any: both scored alike
     roles: str = "prefer"
     role_bonus: float = 0.15
+    #: ranking: w_conf x the discriminator confidence + (1 - w_conf) x (1 - the joint travel
+    #: PK -> HO + RG -> PL), each normalised over the feasible tuples. Measured (7 tasks, seed
+    #: 0): the survivors' confidences are all 0.97-1.0, so confidence only breaks ties; 0.4
+    #: -> 0.1 with 12 handover candidates lowers the chosen travel 6.14 -> 5.4 rad (-12 %)
+    w_conf: float = 0.1
     noise_scale: float = 0.7  #: reverse-step noise of the proposals (the prior's default)
     refine_steps: int = 2  #: final t = 1 steps of the proposals
     #: gradient step on the clean prediction's screen energy (0: resampling only; measured:
@@ -76,6 +85,8 @@ class SceneConfig:
             raise ValueError(f"roles must be one of {', '.join(ROLE_POLICIES)}, got '{self.roles}'")
         if min(self.proposals, self.keep, self.handovers, self.max_batches) < 1:
             raise ValueError("proposals, keep, handovers and max_batches must be >= 1")
+        if not 0.0 <= self.w_conf <= 1.0 or self.starved_boost < 1:
+            raise ValueError("0 <= w_conf <= 1 and starved_boost >= 1 are required")
 
 
 @dataclass(frozen=True)

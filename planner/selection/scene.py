@@ -290,13 +290,15 @@ class SceneSelection:
         return out
 
     # --- 3. exact checks per grasp -------------------------------------------------------
-    def check_grasps(self, use, arm, T, idx, conf, G, pool: GraspPool, sc, counts):
+    def check_grasps(self, use, arm, T, idx, conf, G, pool: GraspPool, sc, counts, boost=1):
+        """Exact pick/place checks of screened grasps idx for arm, until `keep` pass (at most
+        2 keep x boost checked); the passing ones join the pool."""
         f = self.s.filter
         other = next(a for a in self.cell_roles if a != arm)
         # the clear ones (screen_clearance) first, by confidence; then the rest by clearance
         clr = self.clearance[use][idx]
         clear = clr >= sc.screen_clearance
-        idx = idx[np.lexsort((-np.where(clear, conf[idx], clr), ~clear))][: 2 * sc.keep]
+        idx = idx[np.lexsort((-np.where(clear, conf[idx], clr), ~clear))][: 2 * sc.keep * boost]
         if not len(idx):
             return
         sols = f.pick_ik(arm, T[idx]) if use == "pick" else f.place_ik(arm, T[idx])
@@ -416,6 +418,9 @@ class SceneSelection:
             ):
                 break
             batches += 1
+            # a use with no exact-feasible grasp yet gets more of its grasps checked
+            boost = {u: 1 if b == 0 or any(pools[(u, a)].G for a in arms_for[u])
+                     else sc.starved_boost for u in USES}  # fmt: skip
             t0 = self.clock()
             x, st = self.propose(sc, cfg.seed * 7919 + b)
             smc.update(st)
@@ -439,7 +444,7 @@ class SceneSelection:
             cand = {}
             for u in USES:
                 c = np.unique(np.concatenate([i for i in passed[u].values()]))
-                c = c[np.argsort(-self.clearance[u][c], kind="stable")][: 4 * sc.keep]
+                c = c[np.argsort(-self.clearance[u][c], kind="stable")][: 4 * sc.keep * boost[u]]
                 cand[u] = rows[u][c]
             allc = np.concatenate([cand[u] for u in USES])
             conf = np.zeros(2 * Pn)
@@ -449,7 +454,7 @@ class SceneSelection:
             for u in USES:
                 c = cand[u][conf[cand[u]] >= cfg.min_confidence]
                 counts[f"{u}_grasp"] += len(cand[u]) - len(c)
-                c = c[np.argsort(-conf[c], kind="stable")][: 2 * sc.keep]
+                c = c[np.argsort(-conf[c], kind="stable")][: 2 * sc.keep * boost[u]]
                 if len(c):
                     lab = s.labeler.label(G64[c])
                     tilt = np.degrees(np.arccos(np.clip(lab.cos_cone, -1.0, 1.0)))
@@ -463,7 +468,7 @@ class SceneSelection:
                 for arm, idx in passed[u].items():
                     idx = idx[good[rows[u][idx]]]
                     self.check_grasps(u, arm, T, idx, conf[rows[u]], G64[rows[u]],
-                                      pools[(u, arm)], sc, counts)  # fmt: skip
+                                      pools[(u, arm)], sc, counts, boost[u])  # fmt: skip
             t3b = self.clock()
             timing["check_s"] += t3b - t3
             t3 = t3b
@@ -596,12 +601,12 @@ class SceneSelection:
         return out
 
     def _rank(self, sel, feas, sc: SceneConfig) -> None:
-        from planner.selection.select import W_CONF, W_PLAN, _norm
+        from planner.selection.select import _norm
 
         travel = np.array([l1(t["q"]["pk"], t["q"]["ho"]) + l1(t["q"]["rg"], t["q"]["pl"])
                            for t in feas])  # fmt: skip
         conf = np.array([(t["conf"][0] + t["conf"][1]) / 2 for t in feas])
-        comp = W_CONF * _norm(conf) + W_PLAN * (1 - _norm(travel))
+        comp = sc.w_conf * _norm(conf) + (1 - sc.w_conf) * (1 - _norm(travel))
         if sc.roles == "prefer":
             comp = comp + sc.role_bonus * np.array([t["roles"] == self.cell_roles for t in feas])
         order = np.argsort(-comp, kind="stable")
