@@ -97,6 +97,23 @@ class CellChecker:
             lim[rr] = robot_clearance
             self._limit.append(lim)
         self.stats = {"exact": 0}
+        self._ctx_token = None
+        # the holding gripper's contacts with the object it holds are never counted: filter
+        # them out before the narrowphase with contype/conaffinity bits (bit 0 as the model
+        # has it; bit 1 on every colliding geom but the left gripper's, bit 2 but the
+        # right's; the object carries bit 0, 1 or 2 by holder), so MuJoCo does not compute
+        # them (the pads touch the held object in every held state); no other pair changes
+        bits = set(np.unique(m.geom_contype)) | set(np.unique(m.geom_conaffinity))
+        if m.npair == 0 and bits <= {0, 1}:
+            extra = 2 * (self._geom_gripper != 1) + 4 * (self._geom_gripper != 2)
+            og_ = self._geom_owner == 3
+            m.geom_contype[~og_] *= 1 + extra[~og_]
+            m.geom_conaffinity[~og_] *= 1 + extra[~og_]
+            self._obj_bits = (m.geom_contype[og_].copy(), m.geom_conaffinity[og_].copy())
+            self._obj_mask = og_
+        else:
+            self._obj_bits = None
+        self._holder_bits = 0
 
     # --- state ---------------------------------------------------------------------------
     def set_state(
@@ -108,11 +125,13 @@ class CellChecker:
     ) -> None:
         """Arms at q[arm] (6,), grippers at width[arm] [m]; object held or resting."""
         d, sc = self.d, self.scene
+        self._ctx_token = None  # an arm_free_fn context is overwritten
         for a, qa in q.items():
             d.qpos[sc.arms[a].qpos] = qa
         for a, w in (width or {}).items():
             d.qpos[sc.arms[a].gripper_qpos] = w / 2
         self.held = held
+        self._set_holder_bits(0 if held is None else (1 if held.arm == "left" else 2))
         same = (
             held is None
             and T_world_object is not None
@@ -143,6 +162,14 @@ class CellChecker:
             if T_world_object is not None:
                 self._resting = self.T_world_object.copy()
         mujoco.mj_kinematics(self.m, d)
+
+    def _set_holder_bits(self, holder: int) -> None:
+        if self._obj_bits is None or holder == self._holder_bits:
+            return
+        bit = (1, 2, 4)[holder]
+        self.m.geom_contype[self._obj_mask] = self._obj_bits[0] * bit
+        self.m.geom_conaffinity[self._obj_mask] = self._obj_bits[1] * bit
+        self._holder_bits = holder
 
     def grasp_pose(self, arm: str) -> np.ndarray:
         return site_pose(self.d, self.scene.arms[arm].grasp_site)
@@ -197,6 +224,71 @@ class CellChecker:
 
     def in_collision(self) -> bool:
         return self.collides()
+
+    def arm_free_fn(
+        self,
+        arm: str | tuple[str, ...],
+        q: dict[str, np.ndarray],
+        width: dict[str, float] | None = None,
+        held: Held | None = None,
+        T_world_object: np.ndarray | None = None,
+    ):
+        """free(q6) -> bool for `arm` moving in a fixed context (arm a tuple of arms:
+        free(q6_a, q6_b, ...), one configuration each) (the other arms at q, the
+        openings, the object held or resting): the same verdict as set_state + collides(),
+        with only this arm's joints written per call (and the held object moved with its
+        gripper when this arm holds it). The context is written once here; any set_state
+        call in between is noticed and the context written again (`_ctx_token`)."""
+        m, d, sc = self.m, self.d, self.scene
+        self.set_state(q, width=width, held=held, T_world_object=T_world_object)
+        token = object()
+        self._ctx_token = token
+        arms = (arm,) if isinstance(arm, str) else tuple(arm)
+        adrs = [sc.arms[a].qpos for a in arms]
+        adr = adrs[0]
+        holder = 0 if held is None else (1 if held.arm == "left" else 2)
+        lim = self._limit[holder]
+        moves_object = held is not None and held.arm in arms
+        if moves_object:
+            site = sc.arms[held.arm].grasp_site
+            R_go = np.ascontiguousarray(held.T_grasp_object[:3, :3])
+            t_go = held.T_grasp_object[:3, 3].copy()
+            og, opos, oR = self._obj_geoms, self._obj_pos, self._obj_R
+            b = sc.object_body
+            ipos, iR = self.m.body_ipos[b].copy(), self._obj_iR
+        stats = self.stats
+        kin, col = mujoco.mj_kinematics, mujoco.mj_collision
+        qpos, site_xmat, site_xpos = d.qpos, d.site_xmat, d.site_xpos
+        geom_xpos, geom_xmat = d.geom_xpos, d.geom_xmat
+        body_xpos, body_xmat, body_xipos, body_ximat = d.xpos, d.xmat, d.xipos, d.ximat
+
+        def free(q6, *more) -> bool:
+            if self._ctx_token is not token:  # the checker was used otherwise: re-apply
+                self.set_state(q, width=width, held=held, T_world_object=T_world_object)
+                self._ctx_token = token
+            qpos[adr] = q6
+            for a_, q_ in zip(adrs[1:], more, strict=True):
+                qpos[a_] = q_
+            kin(m, d)
+            if moves_object:
+                Rs = site_xmat[site].reshape(3, 3)
+                R = Rs @ R_go
+                t = Rs @ t_go + site_xpos[site]
+                geom_xpos[og] = opos @ R.T + t
+                geom_xmat[og] = (R @ oR).reshape(-1, 9)
+                body_xpos[b], body_xmat[b] = t, R.ravel()
+                body_xipos[b] = R @ ipos + t
+                body_ximat[b] = (R @ iR).ravel()
+            col(m, d)
+            stats["exact"] += 1
+            n = d.ncon
+            if n == 0:
+                return True
+            c = d.contact
+            g = c.geom
+            return not (c.dist < lim[g[:, 0], g[:, 1]]).any()
+
+        return free
 
     def free_branches(
         self, arm: str, q: np.ndarray, ok: np.ndarray, state: dict[str, np.ndarray], **ctx

@@ -143,12 +143,34 @@ def _profile(q0, q1, v, a, j, dt: float):
         raise TimingError(f"ruckig: no profile ({res})")
     k = max(1, int(round(tr.duration / dt)))
     t = np.arange(k + 1) * dt
-    out = np.array([np.concatenate(tr.at_time(float(min(ti, tr.duration)))) for ti in t])
-    q, qd, qdd = out[:, :n], out[:, n : 2 * n], out[:, 2 * n :]
+    q, qd, qdd = _sample_profiles(tr, np.minimum(t, tr.duration), n)
     q[0], q[-1] = q0, q1
     qd[[0, -1]] = 0.0
     qdd[[0, -1]] = 0.0
     return t, q, qd, qdd
+
+
+def _sample_profiles(tr, t: np.ndarray, n: int):
+    """(q, qd, qdd) (len(t), n) of a ruckig trajectory at times t: its seven constant-jerk
+    phases per DoF evaluated in numpy (what Trajectory.at_time computes, one call per
+    sample); at_time itself where a DoF has a brake or an accel pre-phase."""
+    profs = tr.profiles[0] if len(tr.profiles) == 1 else []
+    if profs and all(p.brake.duration == 0 and p.accel.duration == 0 for p in profs):
+        q, qd, qdd = (np.empty((len(t), n)) for _ in range(3))
+        for i, prof in enumerate(profs):
+            T = np.concatenate([[0.0], np.cumsum(prof.t)])
+            k = np.clip(np.searchsorted(T, t, side="right") - 1, 0, 6)
+            tau = t - T[k]
+            jj, a0 = np.asarray(prof.j)[k], np.asarray(prof.a)[k]
+            v0, p0 = np.asarray(prof.v)[k], np.asarray(prof.p)[k]
+            q[:, i] = p0 + tau * (v0 + tau * (a0 / 2 + tau * jj / 6))
+            qd[:, i] = v0 + tau * (a0 + tau * jj / 2)
+            qdd[:, i] = a0 + tau * jj
+            end = t >= T[-1]  # held at the target after this DoF's profile
+            q[end, i], qd[end, i], qdd[end, i] = prof.pf, prof.vf, prof.af
+        return q, qd, qdd
+    out = np.array([np.concatenate(tr.at_time(float(ti))) for ti in t])
+    return out[:, :n], out[:, n : 2 * n], out[:, 2 * n :]
 
 
 def sample_ratios(tr: Trajectory, vmax, amax, jmax) -> tuple[float, float, float]:

@@ -63,3 +63,36 @@ def test_held_object_in_shelf_and_gripper_exemption(checker):
     assert checker.contacts() == []  # a resting object is not checked against the scene
     checker.held = Held("left", np.linalg.inv(T_wg) @ shelf_top)
     assert "object-scene" in {c.kind for c in checker.contacts()}
+
+
+@pytest.mark.parametrize("holder", [None, "left", "right"])
+def test_fast_arm_check_agrees_with_set_state(holder):
+    """arm_free_fn (one arm's joints written per call, the holder's own contacts filtered
+    before the narrowphase) gives the verdict and the contacts of a checker without those
+    shortcuts, on states drawn around home with the object in the holder's gripper."""
+    scene = build_scene("t_brick")
+    fast, ref = CellChecker(scene), CellChecker(scene)
+    ref.m.geom_contype[:] = scene.model.geom_contype  # the model's own bits, no filtering
+    ref.m.geom_conaffinity[:] = scene.model.geom_conaffinity
+    ref._obj_bits = None
+    home = _home(fast)
+    G = np.eye(4)
+    G[2, 3] = 0.03  # the object between the pads (touching them), clear of the wrist
+    held = None if holder is None else Held(holder, G)
+    ctx = dict(width={"left": 0.03, "right": 0.03}, held=held,
+               T_world_object=scene.task.T_world_object_init)  # fmt: skip
+    rng = np.random.default_rng(0)
+    Q = home["left"] + rng.uniform(-1.5, 1.5, (400, 6))
+    free = fast.arm_free_fn("left", home, **ctx)
+    verdicts = []
+    for i, q in enumerate(Q):
+        ref.set_state({"left": q, "right": home["right"]}, **ctx)
+        expect = not ref.collides()
+        assert free(q) == expect
+        verdicts.append(expect)
+        if i % 10 == 0:  # the checker used in between: the next free() re-applies its context
+            fast.set_state({"left": q, "right": home["right"]}, **ctx)
+            names = sorted((c.geom1, c.geom2) for c in fast.contacts())
+            assert names == sorted((c.geom1, c.geom2) for c in ref.contacts())
+            fast.set_state(home)
+    assert 0.2 < np.mean(verdicts) < 0.95  # both verdicts occur

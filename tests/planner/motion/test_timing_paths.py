@@ -65,3 +65,26 @@ def test_impossible_segment_names_itself():
         plan_path(lambda q: abs(q[0]) > 0.3, a, b, "blocked", timeout_s=0.3)
     with pytest.raises(PathError, match="goal configuration is in collision"):
         plan_path(lambda q: q[0] < 0.5, a, b, "bad goal")
+
+
+def test_profile_samples_match_ruckig_at_time():
+    """The 2 ms samples evaluated from ruckig's phases in numpy equal Trajectory.at_time."""
+    from ruckig import InputParameter, Ruckig, Synchronization
+    from ruckig import Trajectory as RTrajectory
+
+    from planner.motion.timing import _sample_profiles
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        inp = InputParameter(6)
+        inp.synchronization = Synchronization.Phase
+        inp.current_position = list(rng.uniform(-3, 3, 6))
+        inp.target_position = list(rng.uniform(-3, 3, 6))
+        inp.max_velocity, inp.max_acceleration = [2.0] * 6, [2.5] * 6
+        inp.max_jerk = [25.0] * 6
+        tr = RTrajectory(6)
+        Ruckig(6, 0.002).calculate(inp, tr)
+        t = np.linspace(0.0, tr.duration, 300)
+        ref = np.array([np.concatenate(tr.at_time(float(x))) for x in t])
+        q, qd, qdd = _sample_profiles(tr, t, 6)
+        np.testing.assert_allclose(np.hstack([q, qd, qdd]), ref, atol=1e-9)
