@@ -28,6 +28,17 @@ def line_poses(T0: np.ndarray, T1: np.ndarray, step: float = 0.005) -> list[np.n
     return out
 
 
+def line_pose(T0: np.ndarray, T1: np.ndarray, s: float) -> np.ndarray:
+    """The pose a fraction s in [0, 1] along the line T0 -> T1 (as line_poses)."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    slerp = Slerp([0, 1], Rotation.from_matrix(np.stack([T0[:3, :3], T1[:3, :3]])))
+    T = np.eye(4)
+    T[:3, :3] = slerp(s).as_matrix()
+    T[:3, 3] = T0[:3, 3] + s * (T1[:3, 3] - T0[:3, 3])
+    return T
+
+
 def track_line(
     refiner: IKRefiner,
     qpos_context: np.ndarray,
@@ -37,19 +48,40 @@ def track_line(
     name: str,
     step: float = 0.005,
     max_joint_step: float = 0.1,
+    max_halvings: int = 6,
 ) -> np.ndarray:
-    """Joint waypoints (N, 6) tracking the line T0 -> T1, starting at q0 (which reaches T0)."""
+    """Joint waypoints (N, 6) tracking the line T0 -> T1, starting at q0 (which reaches T0).
+
+    Poses every `step` [m]; where one step moves a joint by more than `max_joint_step`
+    [rad] (near a wrist or elbow singularity the joints turn fast for a small tool move),
+    the step is halved, up to `max_halvings` times: a continuous joint path shrinks with the
+    step and is kept (denser there; the timing slows the tool to the joint limits), a jump
+    to another IK branch does not, and raises CartesianError."""
     qpos = qpos_context.copy()
     ix = refiner.ix
-    q = np.asarray(q0, float).copy()
-    W = [q.copy()]
-    for T in line_poses(T0, T1, step)[1:]:
+    d = np.linalg.norm(T1[:3, 3] - T0[:3, 3])
+    n = max(1, int(np.ceil(d / step)))
+    W = [np.asarray(q0, float).copy()]
+
+    def reach(q, s):
         qpos[ix.qpos] = q
-        q_new, perr, rerr, _ = refiner.refine(qpos, T, iters=30)
-        if perr > POS_TOL or rerr > ROT_TOL:
-            raise CartesianError(f"segment '{name}': tracking lost ({perr * 1000:.1f} mm)")
-        if np.abs(q_new - q).max() > max_joint_step:
+        q_new, perr, rerr, _ = refiner.refine(qpos, line_pose(T0, T1, s), iters=30)
+        return q_new, perr <= POS_TOL and rerr <= ROT_TOL, perr
+
+    def advance(q, s_a, s_b, depth):
+        q_new, ok, perr = reach(q, s_b)
+        jump = np.abs(q_new - q).max()
+        if ok and jump <= max_joint_step:
+            W.append(q_new.copy())
+            return q_new
+        if depth >= max_halvings:
+            if not ok:
+                raise CartesianError(f"segment '{name}': tracking lost ({perr * 1000:.1f} mm)")
             raise CartesianError(f"segment '{name}': joint jump near a singularity")
-        q = q_new
-        W.append(q.copy())
+        mid = 0.5 * (s_a + s_b)
+        return advance(advance(q, s_a, mid, depth + 1), mid, s_b, depth + 1)
+
+    q = W[0]
+    for k in range(1, n + 1):
+        q = advance(q, (k - 1) / n, k / n, 0)
     return np.asarray(W)

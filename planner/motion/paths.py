@@ -32,8 +32,9 @@ class PathError(RuntimeError):
 @dataclass(frozen=True)
 class JointPath:
     waypoints: np.ndarray  #: (N, n) [rad], first = start, last = goal
-    planner: str  #: "straight" or "rrtconnect"
+    planner: str  #: "straight", "rrtconnect" or "bkpiece1"
     plan_time_s: float
+    checks: int = 0  #: states the planner checked
 
 
 def interpolate(W: np.ndarray, resolution: float) -> np.ndarray:
@@ -126,16 +127,24 @@ def plan_path(
     name: str,
     lower: np.ndarray | None = None,
     upper: np.ndarray | None = None,
-    timeout_s: float = 2.0,
+    timeout_s: float = 10.0,
     resolution: float = 0.01,
     allow_straight: bool = True,
     valid_many: Callable[[np.ndarray], bool] | None = None,
     shortcut_iters: int = 60,
+    seg_free: Callable[[np.ndarray, np.ndarray], bool] | None = None,
+    check_budget: int = 20000,
+    attempts: int = 4,
 ) -> JointPath:
     """A collision-free joint path q_start -> q_goal (n-dof, n = 6 or 12).
 
     `valid(q) -> bool` checks one configuration; `valid_many(Q) -> bool` (optional) checks a
-    batch (all free). Raises PathError naming `name`.
+    batch (all free). `seg_free(a, b) -> bool` (optional) replaces the dense check of a
+    straight segment at `resolution` (the caller's check of exactly the states a timed
+    segment visits). Each OMPL query stops after `check_budget` validity checks (so the
+    result does not depend on the machine's load); up to `attempts` queries (RRTConnect near
+    the straight line twice, over the joint range, BKPIECE1 over the joint range) within
+    `timeout_s` in all (a safety net). Raises PathError naming `name`.
     """
     t0 = time.perf_counter()
     q_start, q_goal = np.asarray(q_start, float), np.asarray(q_goal, float)
@@ -146,6 +155,8 @@ def plan_path(
         raise PathError(f"segment '{name}': goal configuration is in collision")
 
     def seg_ok(a, b):
+        if seg_free is not None:
+            return bool(seg_free(a, b))
         return segment_free(valid, a, b, resolution, valid_many)
 
     if allow_straight and seg_ok(q_start, q_goal):
@@ -153,9 +164,41 @@ def plan_path(
     reps = n // 6
     lower = np.tile(UR12E_Q_MIN, reps) if lower is None else lower
     upper = np.tile(UR12E_Q_MAX, reps) if upper is None else upper
-    # search near the straight line: a box around start and goal (keeps paths short)
-    lo = np.maximum(lower, np.minimum(q_start, q_goal) - np.pi / 2)
-    hi = np.minimum(upper, np.maximum(q_start, q_goal) + np.pi / 2)
+    # search near the straight line first (a box around start and goal keeps paths short),
+    # then the whole joint range; RRTConnect, then BKPIECE1 (a different exploration)
+    near = (
+        np.maximum(lower, np.minimum(q_start, q_goal) - np.pi / 2),
+        np.minimum(upper, np.maximum(q_start, q_goal) + np.pi / 2),
+    )
+    tries = [(og.RRTConnect, near), (og.RRTConnect, near), (og.RRTConnect, (lower, upper)),
+             (og.BKPIECE1, (lower, upper))][:max(1, attempts)]  # fmt: skip
+    used = 0
+    for k, (alloc, (lo, hi)) in enumerate(tries):
+        if k and time.perf_counter() - t0 > timeout_s:
+            break
+        raw, n_checks = _solve(valid, q_start, q_goal, lo, hi, alloc, resolution,
+                               check_budget, t0 + timeout_s)  # fmt: skip
+        used += n_checks
+        if raw is None:
+            continue
+        # the planner's motions are checked at its resolution only at states; a path is kept
+        # only when every segment passes the dense check (shortcuts are checked as added)
+        if not all(seg_ok(a, b) for a, b in zip(raw[:-1], raw[1:], strict=True)):
+            continue
+        W = shortcut(raw, seg_ok, shortcut_iters, seed=k)
+        return JointPath(W, alloc.__name__.lower(), time.perf_counter() - t0, used)
+    raise PathError(
+        f"segment '{name}': OMPL found no path ({len(tries)} tries of {check_budget} states "
+        f"each: RRTConnect near the straight line, over the joint range, BKPIECE1; "
+        f"{used} states checked, {time.perf_counter() - t0:.1f} s)"
+    )
+
+
+def _solve(valid, q_start, q_goal, lo, hi, alloc, resolution, budget, deadline):
+    """One OMPL query: (raw waypoints (N, n) or None, states checked). It stops after
+    `budget` validity checks (the planner's work, independent of the machine's load) or at
+    the wall-clock `deadline` (perf_counter), whichever comes first."""
+    n = len(q_start)
     space = ob.RealVectorStateSpace(n)
     bounds = ob.RealVectorBounds(n)
     for i in range(n):
@@ -163,30 +206,26 @@ def plan_path(
         bounds.setHigh(i, float(hi[i]))
     space.setBounds(bounds)
     ss = og.SimpleSetup(space)
-    ss.setStateValidityChecker(lambda s: bool(valid(np.array(s[0:n]))))
+    count = [0]
+
+    def is_valid(s):
+        count[0] += 1
+        return bool(valid(np.array(s[0:n])))
+
+    ss.setStateValidityChecker(is_valid)
     si = ss.getSpaceInformation()
     si.setStateValidityCheckingResolution(resolution / max(1e-9, float(np.max(hi - lo))))
     start, goal = space.allocState(), space.allocState()
     for i in range(n):
         start[i], goal[i] = float(q_start[i]), float(q_goal[i])
     ss.setStartAndGoalStates(start, goal)
-    ss.setPlanner(og.RRTConnect(si))
-
-    def states(path):
-        W = np.array([[st[i] for i in range(n)] for st in path.getStates()])
-        W[0], W[-1] = q_start, q_goal
-        return W
-
-    for _attempt in range(3):
-        ss.clear()
-        ss.solve(timeout_s)
-        if not ss.haveExactSolutionPath():
-            continue
-        raw = states(ss.getSolutionPath())
-        # the planner's motions are checked at its resolution only at states; a path is kept
-        # only when every segment passes the dense check (shortcuts are checked as added)
-        if not all(seg_ok(a, b) for a, b in zip(raw[:-1], raw[1:], strict=True)):
-            continue
-        W = shortcut(raw, seg_ok, shortcut_iters, seed=_attempt)
-        return JointPath(W, "rrtconnect", time.perf_counter() - t0)
-    raise PathError(f"segment '{name}': OMPL RRTConnect found no path in {timeout_s:.1f} s")
+    ss.setPlanner(alloc(si))
+    ptc = ob.PlannerTerminationCondition(
+        lambda: count[0] >= budget or time.perf_counter() > deadline
+    )
+    ss.solve(ptc)
+    if not ss.haveExactSolutionPath():
+        return None, count[0]
+    W = np.array([[st[i] for i in range(n)] for st in ss.getSolutionPath().getStates()])
+    W[0], W[-1] = q_start, q_goal
+    return W, count[0]

@@ -27,7 +27,7 @@ from planner.motion.cartesian import CartesianError, line_poses, track_line
 from planner.motion.collision import CellChecker, Held, SpherePrecheck
 from planner.motion.keyconfig import IKRefiner, KeyConfigError, solve_key_config
 from planner.motion.paths import PathError, plan_path
-from planner.motion.timing import TimingError, Trajectory, time_jerk, time_stops
+from planner.motion.timing import TimingError, Trajectory, dedupe, time_jerk, time_stops
 from planner.plan import Phase
 from twin.cell import ARMS, UR12E_VMAX
 from twin.gripper import gripper_geometry
@@ -64,7 +64,12 @@ class MotionConfig:
     accel_limits: np.ndarray | None = None  #: (6,) [rad/s^2] (None: cell)
     jerk_limits: np.ndarray | None = None  #: (6,) [rad/s^3] (None: cell)
     cartesian_speed: float | None = None  #: [m/s] TCP speed on approach/lift/retreat (None: cell)
-    ompl_timeout_s: float = 2.0  #: [s] per free segment
+    #: OMPL's work per query in validity checks (not seconds: the result does not depend on
+    #: the machine's load), the queries per free segment (RRTConnect near the straight line
+    #: twice, over the joint range, BKPIECE1) and a wall-clock safety net per segment
+    ompl_check_budget: int = 20000
+    ompl_attempts: int = 4
+    ompl_timeout_s: float = 10.0  #: [s]
     check_resolution: float = 0.01  #: [rad] dense check of planner segments and shortcuts
     parallel: bool = True  #: let both arms move together where that is collision-free
     line_tolerance: float = 0.005  #: [m] an approach may leave its straight line by this
@@ -125,6 +130,28 @@ def release_widths(held_w: float, cfg: MotionConfig, stroke: float | None = None
     stroke = gripper_geometry().stroke if stroke is None else stroke
     extra = (cfg.release_clearance, 0.015, 0.01, 0.007, 0.004, 0.002)
     return [float(min(stroke, held_w + e)) for e in extra]
+
+
+def sampled_segment_check(free, free_many, vmax, amax, jmax):
+    """seg_free(a, b) -> bool: every 2 ms sample of the timed straight move a -> b is free
+    (free(q) one state, free_many(Q, pre=False) a batch). These are the states the
+    corner-stopping timing (time_stops) of a path through a, b visits, so a path whose
+    segments pass this check is free at every sample of that timing by construction: the
+    path check and the timed check are the same check. Memoised per segment."""
+    memo: dict = {}
+
+    def seg_free(a, b) -> bool:
+        key = (np.asarray(a, float).tobytes(), np.asarray(b, float).tobytes())
+        if key not in memo:
+            W = dedupe(np.array([a, b], float))
+            memo[key] = bool(
+                free(W[0])
+                if len(W) == 1
+                else free_many(time_jerk(W, vmax, amax, jmax).q, pre=False)
+            )
+        return memo[key]
+
+    return seg_free
 
 
 def _offset(T: np.ndarray, back: float = 0.0, up: float = 0.0) -> np.ndarray:
@@ -205,6 +232,8 @@ class SequencePlanner:
         self.phases: list[Phase] = []
         self.planners: dict[str, str] = {}
         self.blocked: dict[str, str] = {}  #: segment -> why its straight move was not free
+        self.failed_segment: str | None = None  #: the free move OMPL found no path for
+        self.ompl_checks = 0
 
     def _context(self):
         return dict(width=dict(self.width), held=self.held, T_world_object=self.T_obj)
@@ -320,14 +349,22 @@ class SequencePlanner:
             self.planners[name] = "straight"
             return tr
         self.blocked[name] = self._first_contact(free, tr.q)
-        res = self.cfg.check_resolution
-        for _attempt in range(2):
+        seg_exact = sampled_segment_check(free, free_many, self.vmax, self.amax, self.jmax)
+        c = self.cfg
+        # first the planner's dense check at check_resolution; when the timed path then
+        # touches something between those checks (a graze thinner than the resolution), the
+        # search again with every segment checked at the samples its timing visits
+        for exact in (False, True):
             try:
-                p = plan_path(free, q0, q_goal, name, timeout_s=self.cfg.ompl_timeout_s,
-                              resolution=res, allow_straight=False, valid_many=free_many,
-                              shortcut_iters=self.cfg.shortcut_iters)  # fmt: skip
+                p = plan_path(free, q0, q_goal, name, timeout_s=c.ompl_timeout_s,
+                              resolution=c.check_resolution, allow_straight=False,
+                              valid_many=free_many, shortcut_iters=c.shortcut_iters,
+                              seg_free=seg_exact if exact else None, attempts=c.ompl_attempts,
+                              check_budget=c.ompl_check_budget)  # fmt: skip
             except PathError as e:
+                self.failed_segment = name
                 raise MotionError(str(e)) from None
+            self.ompl_checks += p.checks
             cands = []
             try:
                 cands.append(("smoothed", self._time(p.waypoints, name)))
@@ -336,9 +373,11 @@ class SequencePlanner:
             cands.append(("corners", time_stops(p.waypoints, self.vmax, self.amax, self.jmax)))
             for how, tr in sorted(cands, key=lambda c: c[1].duration):
                 if free_many(tr.q, pre=how == "smoothed"):  # the timed path, every sample
-                    self.planners[name] = f"rrtconnect, {len(p.waypoints)} waypoints, {how}"
+                    checked = ", segments checked at their samples" if exact else ""
+                    self.planners[name] = (
+                        f"{p.planner}, {len(p.waypoints)} waypoints, {how}{checked}"
+                    )
                     return tr
-            res /= 2  # grazing between the planner's checks: search again, finer
         raise MotionError(f"segment '{name}': timed path grazes an obstacle between checks")
 
     def _line_dev(self, arm: str, Q: np.ndarray, T0, T1) -> float:

@@ -78,3 +78,40 @@ def test_motion_failure_exits_3_and_writes_nothing(tmp_path, monkeypatch, capsys
     assert "left lift -> handover" in err and "no path" in err
     assert not out.exists() and not out.with_suffix(".npz").exists()
     assert not list(tmp_path.iterdir())  # nothing half-written
+
+
+def test_tracking_halves_its_step_through_a_near_singular_wrist():
+    """A 5 cm approach along the tool axis ending 10 mrad from the wrist singularity: at
+    5 mm steps the wrist turns > 0.1 rad per step (the old 'joint jump' failure); with the
+    step halved where it does, the joints move <= 0.1 rad per waypoint and the tool stays on
+    the line at every waypoint, ending at the target."""
+    from planner.motion.cartesian import line_pose
+    from planner.motion.keyconfig import POS_TOL, model_grasp_pose
+
+    scene = build_scene("cup")
+    arm = "left"
+    q1 = np.array([0.2, -1.4, 1.6, -1.8, 0.01, 0.3])
+    T_wb = scene.cell.T_world_base(arm)
+    T1 = fk_np(q1[None], T_wb, scene.cell.T_flange_grasp)[0]
+    T0 = T1.copy()
+    T0[:3, 3] -= 0.05 * T1[:3, 2]
+    sol = AnalyticIK(scene.cell.T_flange_grasp).solve((np.linalg.inv(T_wb) @ T0)[None], q1[None])
+    cands = sol.q[0][sol.ok[0]]
+    q_start = cands[np.argmin(np.abs(cands - q1).sum(1))]
+    ref = IKRefiner(scene, arm)
+    qpos = scene.model.key("home").qpos.copy()
+    try:
+        track_line(ref, qpos, q_start, T0, T1, "fixed step", max_halvings=0)
+        raise AssertionError("expected the fixed 5 mm step to jump")
+    except CartesianError as e:
+        assert "joint jump near a singularity" in str(e)
+    W = track_line(ref, qpos, q_start, T0, T1, "halved")
+    assert np.abs(np.diff(W, axis=0)).max() <= 0.1
+    assert len(W) > 11  # denser than the 5 mm steps where the wrist turns fast
+    a, b = T0[:3, 3], T1[:3, 3]
+    for q in W:
+        p = model_grasp_pose(scene, arm, q)[:3, 3]
+        lam = np.clip((p - a) @ (b - a) / ((b - a) @ (b - a)), 0, 1)
+        assert np.linalg.norm(p - (a + lam * (b - a))) <= 2 * POS_TOL
+    assert np.linalg.norm(model_grasp_pose(scene, arm, W[-1])[:3, 3] - b) <= POS_TOL
+    assert np.allclose(line_pose(T0, T1, 1.0), T1)

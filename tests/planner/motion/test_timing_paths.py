@@ -88,3 +88,52 @@ def test_profile_samples_match_ruckig_at_time():
         ref = np.array([np.concatenate(tr.at_time(float(x))) for x in t])
         q, qd, qdd = _sample_profiles(tr, t, 6)
         np.testing.assert_allclose(np.hstack([q, qd, qdd]), ref, atol=1e-9)
+
+
+def _thin_slab(q):
+    """Blocked: a 6 mrad slab across joint 0 at 0.505 rad (between the 0.01 rad checks of
+    a straight move from 0 to 1) wherever joint 1 < 0.5."""
+    return not (abs(q[0] - 0.505) < 0.003 and q[1] < 0.5)
+
+
+def test_path_check_and_timed_check_agree():
+    """A graze thinner than the planner's check resolution: the dense check at 0.01 rad
+    accepts the straight move that its 2 ms timing runs through; with the segments checked
+    at the samples their timing visits (what SequencePlanner.move retries with), every 2 ms
+    sample of the corner-stopping timing of the returned path is free."""
+    from planner.motion.sequence import sampled_segment_check
+    from planner.motion.timing import time_stops
+
+    J = np.array([25.0, 25.0, 30.0, 40.0, 40.0, 40.0])
+    a, b = np.zeros(6), np.array([1.0, 0, 0, 0, 0, 0])
+    loose = plan_path(_thin_slab, a, b, "loose", resolution=0.01)
+    assert loose.planner == "straight"  # the resolution check misses the slab ...
+    timed = time_stops(loose.waypoints, UR12E_VMAX, A, J)
+    assert not all(_thin_slab(q) for q in timed.q)  # ... the timed samples do not
+
+    def free_many(Q, pre=True):
+        return all(_thin_slab(q) for q in Q)
+
+    seg = sampled_segment_check(_thin_slab, free_many, UR12E_VMAX, A, J)
+    assert not seg(a, b)
+    p = plan_path(_thin_slab, a, b, "exact", seg_free=seg)
+    assert p.planner != "straight"
+    tr = time_stops(p.waypoints, UR12E_VMAX, A, J)
+    assert all(_thin_slab(q) for q in tr.q)
+    np.testing.assert_allclose(tr.q[[0, -1]], [a, b])
+
+
+def _tall_wall(q):
+    """Blocked where |joint 0| < 0.3 and |joint 1| < 2.2: the way round leaves the box of
+    +-pi/2 about start and goal that the first queries search."""
+    return not (abs(q[0]) < 0.3 and abs(q[1]) < 2.2)
+
+
+def test_ompl_falls_back_to_the_joint_range_when_the_box_has_no_path():
+    a, b = np.array([-1.0, 0, 0, 0, 0, 0]), np.array([1.0, 0, 0, 0, 0, 0])
+    with pytest.raises(PathError, match="1 tries of 3000 states"):
+        plan_path(_tall_wall, a, b, "box only", attempts=1, check_budget=3000)
+    p = plan_path(_tall_wall, a, b, "with fallback", check_budget=3000)
+    assert np.abs(p.waypoints[:, 1]).max() > np.pi / 2  # found outside the first box
+    assert all(_tall_wall(q) for q in interpolate(p.waypoints, 0.01))
+    assert p.checks > 2 * 3000  # the two box queries spent their budgets first
