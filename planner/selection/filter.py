@@ -38,6 +38,10 @@ from planner.motion.sequence import MotionConfig, held_width, pre_poses, release
 from twin.gripper import gripper_geometry
 from twin.scene import Scene
 
+#: [rad] a pre-pose's IK branch farther than this (wrapped L1) from its key configuration is
+#: another branch: the straight approach between them would pass a singularity
+BRANCH_NEAR = 1.5
+
 
 def l1(a: np.ndarray, b: np.ndarray) -> float:
     """Joint travel [rad] between two configurations (sum over joints of |a - b|)."""
@@ -126,7 +130,7 @@ class TupleFilter:
         if not len(ok):
             return None
         q = sol.q[i, ok[np.argmin(wrapped_l1(sol.q[i, ok], q_ref))]]
-        if np.abs(wrapped_l1(q, q_ref)) > 1.5:  # another branch: the straight move would fail
+        if np.abs(wrapped_l1(q, q_ref)) > BRANCH_NEAR:  # another branch: the move would fail
             return None
         self.checker.set_state({**state, arm: q}, **ctx)
         return None if self.checker.collides() else q
@@ -240,13 +244,16 @@ class TupleFilter:
                 return w
         return None
 
-    def _first_free(self, arm, sol, j, q_ref, state, ctx, n: int = 1, tries: int = 8) -> list:
+    def _first_free(self, arm, sol, j, q_ref, state, ctx, n: int = 1, tries: int = 8,
+                    near: float | None = None) -> list:  # fmt: skip
         """Up to n free IK branches of row j among the `tries` nearest q_ref (checked nearest
-        first)."""
+        first); near: only branches within this wrapped L1 [rad] of q_ref."""
         ok = np.flatnonzero(sol.ok[j])
+        if near is not None:
+            ok = ok[wrapped_l1(sol.q[j, ok], q_ref) <= near]
         out = []
-        near = ok[np.argsort([l1(sol.q[j, b], q_ref) for b in ok], kind="stable")]
-        for k in near[:tries]:
+        order = ok[np.argsort([l1(sol.q[j, b], q_ref) for b in ok], kind="stable")]
+        for k in order[:tries]:
             self.checker.set_state({**state, arm: sol.q[j, k]}, **ctx)
             if not self.checker.collides():
                 out.append(sol.q[j, k])
@@ -301,7 +308,13 @@ class TupleFilter:
         # home -> pre-RG -> RG as the tie-breaker (measured on the paper table: minimising the
         # plain sum raised Traj delta by ~1.3 rad for ~0.4 rad less travel to the handover)
         ranked = sorted(
-            ((p, a, b) for p in br_pre for a in br_rg for b in place.branches),
+            (
+                (p, a, b)
+                for p in br_pre
+                for a in br_rg
+                for b in place.branches
+                if wrapped_l1(p, a) <= BRANCH_NEAR
+            ),  # fmt: skip
             key=lambda t: l1(t[1], t[2]) + 0.1 * (l1(home[R], t[0]) + l1(t[0], t[1])),
         )
         w_rel = None
@@ -341,7 +354,8 @@ class TupleFilter:
                     w_rel = self._handover_release(H, R, q_ho, q_rg, w_pk, w_pl, pick.G, place.G)
                     if w_rel is None:
                         continue
-                    br_pre = self._first_free(R, prerg_sol, j, q_rg, {H: q_ho}, ctx_rg, tries=2)
+                    br_pre = self._first_free(R, prerg_sol, j, q_rg, {H: q_ho}, ctx_rg,
+                                              tries=2, near=BRANCH_NEAR)  # fmt: skip
                     if br_pre:
                         best = (q_ho, q_rg, br_pre[0], q_pl, w_rel)
                         break
