@@ -98,6 +98,7 @@ class CellChecker:
             self._limit.append(lim)
         self.stats = {"exact": 0}
         self._ctx_token = None
+        self._init_table_rule(tol)
         # the holding gripper's contacts with the object it holds are never counted: filter
         # them out before the narrowphase with contype/conaffinity bits (bit 0 as the model
         # has it; bit 1 on every colliding geom but the left gripper's, bit 2 but the
@@ -163,6 +164,72 @@ class CellChecker:
                 self._resting = self.T_world_object.copy()
         mujoco.mj_kinematics(self.m, d)
 
+    def _init_table_rule(self, tol: float) -> None:
+        """The arm links' capsules and cylinders against the table slab, besides MuJoCo: its
+        capsule-box test misses a capsule that runs through the 5 cm slab with both ends
+        outside it (+29 mm reported for a forearm through the table), and such states
+        ("free", with an elbow under the table) cannot be reached without passing through
+        it. A link end (its lowest point) inside the table's footprint and below its top by
+        more than `tol` counts as a robot-scene contact with the table."""
+        m, G = self.m, mujoco.mjtGeom
+        self._table = None
+        ids = [g for g in range(m.ngeom) if m.geom(g).name == "table"]
+        if not ids or int(m.geom_type[ids[0]]) != int(G.mjGEOM_BOX):
+            return
+        link = [
+            g for g in range(m.ngeom)
+            if self._geom_owner[g] in (1, 2) and self._geom_gripper[g] == 0
+            and (m.geom_contype[g] or m.geom_conaffinity[g])
+            and int(m.geom_type[g]) in (int(G.mjGEOM_CAPSULE), int(G.mjGEOM_CYLINDER))
+            and m.body_jntnum[m.geom_bodyid[g]] + m.body_jntnum[m.body_parentid[m.geom_bodyid[g]]]
+        ]  # fmt: skip
+        t = ids[0]
+        d0 = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, d0)
+        link = np.array(link, int)
+        r, h = m.geom_size[link, 0].copy(), m.geom_size[link, 1].copy()
+        capsule = m.geom_type[link] == int(G.mjGEOM_CAPSULE)
+        self._table = dict(
+            geom=t,
+            ids=link,
+            r=r,
+            h=h,
+            capsule=capsule,
+            reach=h + r,
+            c=d0.geom_xpos[t].copy(),
+            R=d0.geom_xmat[t].reshape(3, 3).copy(),
+            half=m.geom_size[t].copy(),
+            tol=tol,
+        )
+
+    def _through_table(self) -> tuple[int, float] | None:
+        """(robot geom, depth below the table top [m], negative) of the first link end in
+        the table's footprint below its top, else None (see _init_table_rule)."""
+        T = self._table
+        if T is None:
+            return None
+        d = self.d
+        top = T["c"][2] + T["half"][2]
+        z = d.geom_xpos[T["ids"], 2]
+        near = z - T["reach"] < top - T["tol"]
+        if not near.any():
+            return None
+        ids = T["ids"][near]
+        pos, ax = d.geom_xpos[ids], d.geom_xmat[ids][:, [2, 5, 8]]
+        r, h, cap = T["r"][near], T["h"][near], T["capsule"][near]
+        # lowest point of each end disc (cylinder) or end sphere (capsule)
+        drop = np.where(cap, r, r * np.sqrt(np.maximum(0.0, 1.0 - ax[:, 2] ** 2)))
+        for sgn in (1.0, -1.0):
+            end = pos + sgn * h[:, None] * ax
+            low = end[:, 2] - drop
+            loc = (end - T["c"]) @ T["R"]
+            inside = (np.abs(loc[:, 0]) <= T["half"][0]) & (np.abs(loc[:, 1]) <= T["half"][1])
+            hit = inside & (low < top - T["tol"])
+            if hit.any():
+                k = int(np.flatnonzero(hit)[0])
+                return int(ids[k]), float(low[k] - top)
+        return None
+
     def _set_holder_bits(self, holder: int) -> None:
         if self._obj_bits is None or holder == self._holder_bits:
             return
@@ -204,6 +271,10 @@ class CellChecker:
         """Collisions of the current state (see module doc)."""
         g, dist, kind = self._pairs()
         names = ("robot-robot", "robot-scene", "object-scene", "robot-object")
+        through = self._through_table()
+        if through is not None:
+            g = np.vstack([[[self._table["geom"], through[0]]], g]).astype(int)
+            dist, kind = np.r_[through[1], dist], np.r_[1, kind].astype(int)
         return [
             Contact(names[k], self.m.geom(a).name, self.m.geom(b).name, float(x))
             for (a, b), x, k in zip(g, dist, kind, strict=True)
@@ -212,8 +283,10 @@ class CellChecker:
     def collides(self) -> bool:
         """Fast boolean query of the current state (the same rules as contacts())."""
         m, d = self.m, self.d
-        mujoco.mj_collision(m, d)
         self.stats["exact"] += 1
+        if self._table is not None and self._through_table() is not None:
+            return True
+        mujoco.mj_collision(m, d)
         n = d.ncon
         if n == 0:
             return False
@@ -258,6 +331,7 @@ class CellChecker:
             ipos, iR = self.m.body_ipos[b].copy(), self._obj_iR
         stats = self.stats
         kin, col = mujoco.mj_kinematics, mujoco.mj_collision
+        table, through = self._table is not None, self._through_table
         qpos, site_xmat, site_xpos = d.qpos, d.site_xmat, d.site_xpos
         geom_xpos, geom_xmat = d.geom_xpos, d.geom_xmat
         body_xpos, body_xmat, body_xipos, body_ximat = d.xpos, d.xmat, d.xipos, d.ximat
@@ -270,6 +344,9 @@ class CellChecker:
             for a_, q_ in zip(adrs[1:], more, strict=True):
                 qpos[a_] = q_
             kin(m, d)
+            if table and through():
+                stats["exact"] += 1
+                return False
             if moves_object:
                 Rs = site_xmat[site].reshape(3, 3)
                 R = Rs @ R_go

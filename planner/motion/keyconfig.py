@@ -105,6 +105,7 @@ def solve_key_config(
     refiner: IKRefiner | None = None,
     qpos_context: np.ndarray | None = None,
     q_given: np.ndarray | None = None,
+    exclude: list | tuple = (),
 ) -> KeyConfig:
     """The best collision-free configuration of `arm` reaching T_world_grasp.
 
@@ -112,6 +113,8 @@ def solve_key_config(
     other arm, gripper widths, held object). q_ref (6,): the configuration to stay near.
     q_given (6,): a configuration already chosen (by the selection filter): only its branch
     is refined and checked, no other branch is tried (branch code -1 in the result).
+    exclude: configurations (6,) whose branch is not wanted (a result within 0.3 rad of one
+    of them, every joint, is skipped): the next branch after a failed one.
     """
     if q_given is not None:
         cands = [(-1, np.asarray(q_given, float))]
@@ -132,6 +135,8 @@ def solve_key_config(
         if perr > POS_TOL or rerr > ROT_TOL:
             continue
         if np.abs(q - q_ref_).max() > 0.2:  # refinement jumped to another branch
+            continue
+        if any(np.abs(q - np.asarray(x)).max() < 0.3 for x in exclude):
             continue
         if is_free(q):
             return KeyConfig(q=q, branch=j, pos_err=perr, rot_err=rerr, mink_iters=n)

@@ -80,6 +80,9 @@ class MotionConfig:
     #: the approach by pregrasp_offset (pre_poses()["extract"]), then planned to HO
     extract_lift: float = 0.01
     shortcut_iters: int = 40  #: random shortcuts after the greedy pass on planner paths
+    #: other RG branches (nearest home first) tried when OMPL finds no way from home to the
+    #: pre-regrasp of the chosen one (a pocket behind the table edge, say)
+    regrasp_alternatives: int = 2
     #: the batched sphere pre-check in front of the exact check on dense checks; off by
     #: default: on this cell's queries it rejected no state the exact check had to (what
     #: blocks paths here is held-object, finger and within-clearance contact), so it only
@@ -463,7 +466,7 @@ class SequencePlanner:
         shorter lifts; each followed by a planned move to q_ho (parallel())."""
         name = f"{arm} lift"
         tries = [("lift", pp["lift"], False, f"{arm} lift -> handover")]
-        tries.append(("extract", pp["extract"], True, f"{arm} extract -> handover"))
+        tries.append(("extract", pp["extract"], False, f"{arm} extract -> handover"))
         hs = sorted(self.cfg.lift_heights, reverse=True)
         for h, T_up in zip(hs, pp["short_lifts"], strict=True):
             tries.append((f"lift {h * 100:.0f} cm", T_up, False, tries[0][3]))
@@ -489,15 +492,16 @@ class SequencePlanner:
             self.planners[name] = f"skipped ({e})"
 
     def key_config(
-        self, arm: str, T: np.ndarray, name: str, q_ref=None, q_given=None
+        self, arm: str, T: np.ndarray, name: str, q_ref=None, q_given=None, exclude=()
     ) -> np.ndarray:
         """arm's configuration at T, collision-free in the current context: the given one
         (chosen by the selection filter) refined on the model, else the IK branch nearest
-        q_ref (default: where the arm is now)."""
+        q_ref (default: where the arm is now) and not near one in `exclude`."""
         q_ref = self.q[arm] if q_ref is None else q_ref
         try:
             kc = solve_key_config(self.scene, arm, T, q_ref, self._free_fn(arm),
-                                  self.refiners[arm], self._qpos(), q_given)  # fmt: skip
+                                  self.refiners[arm], self._qpos(), q_given,
+                                  exclude)  # fmt: skip
         except KeyConfigError as e:
             raise MotionError(f"key pose '{name}': {e}") from None
         return kc.q
@@ -620,6 +624,20 @@ class SequencePlanner:
         free = self.checker.arm_free_fn((a1, a2), {a1: Q1[0], a2: Q2[0]}, **ctx)
         return all(free(Q1[i], Q2[i]) for i in coarse_first(n))
 
+    def _to_handover(self, key: KeyPoses, q_ho, q_prerg, pp) -> None:
+        """H from the pick to HO (directly when free, else via a lift) while R goes from
+        home to the pre-regrasp."""
+        H, R, c = self.H, self.R, self.cfg
+        to_ho = self.straight(H, q_ho, f"{H} pick -> handover") if c.direct else None
+        if to_ho is not None:
+            self.planners[f"{H} pick -> handover"] = "straight (direct)"
+            first = (H, to_ho, f"{H} pick -> handover")
+        else:  # a short lift that frees the straight move to HO, else the full lift
+            first = self._short_lift(H, key.pk, q_ho, c.lift_heights)
+            if first is None:  # the full lift, else extracted along the approach (a ceiling)
+                first = self._lift_or_extract(H, key.pk, pp, q_ho)
+        self.parallel(first, (R, q_prerg, f"{R} home -> pre-regrasp"), "both arms to the handover")
+
     # --- the sequence --------------------------------------------------------------------
     def plan(
         self, key: KeyPoses, q_key: dict | None = None, roles: tuple[str, str] | None = None
@@ -659,25 +677,43 @@ class SequencePlanner:
         self.cartesian(H, pp["prepick"], key.pk, "approach", f"{H} approach pick", q_end=q_pk)
         self.grip(H, key.pk, f"{H} grip (pick)", stage="pick")
         # handover: H to HO (directly when free, else via the lift) while R goes to pre-regrasp
-        self.q_save = dict(self.q)
+        q_save = dict(self.q)
         q_ho = self.key_config(H, key.ho, "ho", q_given=qk.get("ho"))
         self.q[H] = q_ho
         q_rg = self.key_config(R, key.rg, "rg", q_given=qk.get("rg"))
         q_prerg = self.key_config(R, pp["prerg"], "pre-regrasp", q_ref=q_rg,
                                   q_given=qk.get("prerg"))  # fmt: skip
-        self.q = self.q_save
+        self.q = dict(q_save)
         keys["ho"] = {H: q_ho}
-        keys["rg"] = {R: q_rg}
-        keys["prerg"] = {R: q_prerg}
-        to_ho = self.straight(H, q_ho, f"{H} pick -> handover") if c.direct else None
-        if to_ho is not None:
-            self.planners[f"{H} pick -> handover"] = "straight (direct)"
-            first = (H, to_ho, f"{H} pick -> handover")
-        else:  # a short lift that frees the straight move to HO, else the full lift
-            first = self._short_lift(H, key.pk, q_ho, c.lift_heights)
-            if first is None:
-                first = self._lift_or_extract(H, key.pk, pp, q_ho)
-        self.parallel(first, (R, q_prerg, f"{R} home -> pre-regrasp"), "both arms to the handover")
+        tried, err = [], None
+        for alt in range(1 + c.regrasp_alternatives):
+            if alt:  # the pre-regrasp was out of OMPL's reach: the next RG branch from home
+                self.q[H] = q_ho
+                try:
+                    q_rg = self.key_config(R, key.rg, "rg", q_ref=self.scene.cell.home(R),
+                                           exclude=tried)  # fmt: skip
+                    q_prerg = self.key_config(R, pp["prerg"], "pre-regrasp", q_ref=q_rg)
+                except MotionError:
+                    raise err from None
+                finally:
+                    self.q = dict(q_save)
+            tried.append(q_rg)
+            keys["rg"] = {R: q_rg}
+            keys["prerg"] = {R: q_prerg}
+            mark = (len(self.phases), dict(self.planners), dict(self.q))
+            try:
+                self._to_handover(key, q_ho, q_prerg, pp)
+                if alt:
+                    self.planners[f"{R} regrasp branch"] = f"alternative {alt} (from home)"
+                break
+            except MotionError as e:
+                if self.failed_segment != f"{R} home -> pre-regrasp":
+                    raise
+                err, self.failed_segment = e, None
+                del self.phases[mark[0] :]
+                self.planners, self.q = mark[1], dict(mark[2])
+        else:
+            raise err
         self.cartesian(R, pp["prerg"], key.rg, "approach", f"{R} approach regrasp", q_end=q_rg)
         self.handover_release(H, R, key.rg, f"{H} release (handover)")
         self.retreat(H, key.ho, pp["ho_retreat"], f"{H} retreat")

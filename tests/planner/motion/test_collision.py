@@ -96,3 +96,24 @@ def test_fast_arm_check_agrees_with_set_state(holder):
             assert names == sorted((c.geom1, c.geom2) for c in ref.contacts())
             fast.set_state(home)
     assert 0.2 < np.mean(verdicts) < 0.95  # both verdicts occur
+
+
+def test_a_link_through_the_table_slab_collides(checker):
+    """A right-arm configuration a selection once approved (suite_hard_01's regrasp): the
+    upper arm runs through the 5 cm table slab, the elbow 40 cm under the table top.
+    MuJoCo's capsule/cylinder-box tests report no contact for it (both ends outside the
+    slab); the checker's table rule does, and OMPL can never reach it from home."""
+    q = _home(checker)
+    q["right"] = np.array([-2.234, -4.143, 2.448, -1.25, -4.489, -0.745])
+    checker.set_state(q)
+    assert checker.collides()
+    c = checker.contacts()
+    assert c[0].kind == "robot-scene" and c[0].geom1 == "table" and c[0].dist < -0.3
+    free = checker.arm_free_fn("right", q)
+    assert not free(q["right"]) and free(_home(checker)["right"])
+    table, checker._table = checker._table, None  # MuJoCo's verdict alone
+    try:
+        checker.set_state(q)
+        assert not checker.collides()
+    finally:
+        checker._table = table
