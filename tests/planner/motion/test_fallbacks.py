@@ -1,0 +1,75 @@
+"""Motion's fallbacks when the chosen key configuration cannot be reached: the next
+regrasp branch from home, state restored between tries, the plan verified at 2 ms."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner.motion import KeyPoses, MotionConfig, MotionError, SequencePlanner, build_plan
+from planner.motion.collision import Held
+from planner.motion.sequence import held_width, pre_poses
+from planner.motion.verify import verify_plan
+from twin.pointcloud import perceive
+from twin.scene import build_scene
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture(scope="module")
+def bridge():
+    d = json.loads((DATA / "bridge_brick_tuple.json").read_text())
+    key = KeyPoses(**{k: np.array(v) for k, v in d["key_poses"].items()})
+    scene = build_scene("bridge_brick")
+    P = perceive(scene).P_object
+    res = SequencePlanner(scene, P).plan(key)
+    H, R = res.roles
+    # a far RG branch (not the one nearest home) and its pre-regrasp, free at the handover
+    sp = SequencePlanner(scene, P)
+    sp._reset_state()
+    sp.q[H] = res.key_configs["ho"][H]
+    G = np.linalg.inv(key.pk) @ scene.task.T_world_object_init
+    sp.held, sp.width[H] = Held(H, G), held_width(G, P)
+    home = scene.cell.home(R)
+    near = sp.key_config(R, key.rg, "rg", q_ref=home)
+    far = sp.key_config(R, key.rg, "rg", q_ref=home, exclude=[near])
+    far_pre = sp.key_config(R, pre_poses(key, sp.cfg)["prerg"], "pre-regrasp", q_ref=far)
+    return scene, P, key, far, far_pre, near
+
+
+def _unreachable(monkeypatch, goal):
+    """OMPL 'finds no path' to the pre-regrasp `goal` (as for a goal in a pocket)."""
+    orig = SequencePlanner._to_handover
+
+    def to_handover(self, key, q_ho, q_prerg, pp):
+        if np.allclose(q_prerg, goal, atol=1e-6):
+            self.failed_segment = f"{self.R} home -> pre-regrasp"
+            self.q[self.H] = q_ho  # half-done work the retry must undo
+            raise MotionError(f"segment '{self.R} home -> pre-regrasp': OMPL found no path")
+        return orig(self, key, q_ho, q_prerg, pp)
+
+    monkeypatch.setattr(SequencePlanner, "_to_handover", to_handover)
+
+
+def test_the_next_regrasp_branch_is_planned_when_the_chosen_one_is_unreachable(bridge, monkeypatch):
+    scene, P, key, far, far_pre, near = bridge
+    _unreachable(monkeypatch, far_pre)
+    res = SequencePlanner(scene, P).plan(key, {"rg": far, "prerg": far_pre})
+    R = res.roles[1]
+    assert res.planners[f"{R} regrasp branch"] == "alternative 1 (from home)"
+    assert np.abs(res.key_configs["rg"][R] - far).max() > 0.3  # another branch ...
+    assert np.abs(res.key_configs["rg"][R] - near).max() < 0.05  # ... the one nearest home
+    plan = build_plan(scene, key, res)
+    v = verify_plan(plan, scene)
+    assert v.ok, v.collisions[:2] or v.limit_violations[:2]
+    names = [p.name for p in plan.phases]
+    assert names.count(f"{res.roles[0]} grip (pick)") == 1  # nothing from the failed try
+
+
+def test_without_alternatives_the_failure_names_the_segment(bridge, monkeypatch):
+    scene, P, key, far, far_pre, _ = bridge
+    _unreachable(monkeypatch, far_pre)
+    sp = SequencePlanner(scene, P, MotionConfig(regrasp_alternatives=0))
+    with pytest.raises(MotionError, match="home -> pre-regrasp'.*no path"):
+        sp.plan(key, {"rg": far, "prerg": far_pre})
