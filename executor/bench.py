@@ -110,6 +110,18 @@ class Hog:
         self.proc.wait()
 
 
+def stolen_s(stat: str = "/proc/stat") -> float:
+    """[s] CPU time the hypervisor has taken from this machine's virtual CPUs since boot
+    (all CPUs: the `steal` column of /proc/stat; 0 where there is none). A 500 Hz loop on a
+    virtual CPU that is not running misses its deadlines whatever its priority."""
+    try:
+        with open(stat) as f:
+            cols = f.readline().split()
+        return int(cols[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+
 def _twin_stats(log: Path) -> dict:
     m = TWIN_RT.search(log.read_text()) if log.exists() else None
     if m is None:
@@ -214,13 +226,16 @@ def run_tasks(tasks, runs: int, hog: bool, tmp: Path, log=print) -> tuple[list[d
         p_ls = _final_pos(ls)
         for kind in ("rt", "hog") if hog else ("rt",):
             results, reasons, diffs, twin = [], [], [], []
+            stolen = wall = 0.0
             for i in range(runs):
                 h = Hog(plan.duration + 120.0) if kind == "hog" else None
+                s0, w0 = stolen_s(), time.monotonic()
                 try:
                     res, problem, ts = _run(plan, False, tmp, task, rrd=True, tag=f"-{kind}{i}")
                 finally:
                     if h is not None:
                         h.stop()
+                stolen, wall = stolen + stolen_s() - s0, wall + time.monotonic() - w0
                 results.append(res)
                 twin.append(ts)
                 why = problem if res is None else res.reason
@@ -244,6 +259,9 @@ def run_tasks(tasks, runs: int, hog: bool, tmp: Path, log=print) -> tuple[list[d
             row["twin_periods"] = sum(t.get("periods", 0) for t in twin)
             row["twin_reanchors"] = sum(t.get("reanchors", 0) for t in twin)
             row["plan_s"] = plan.duration
+            #: [ms per s of wall time, all CPUs] taken by the hypervisor during the runs
+            row["stolen_ms_per_s"] = 1000 * stolen / wall if wall > 0 else None
+            row["stall_graces"] = sum(r.stall_graces for r in results if r is not None)
             rows.append(row)
             pooled[kind] += results
     return rows, pooled
@@ -254,6 +272,7 @@ def bare_loop(seconds: float) -> dict:
     same priority), no Zenoh, no physics. Missed periods here are the scheduler's."""
     import json
 
+    s0, w0 = stolen_s(), time.monotonic()
     out = subprocess.run(
         [sys.executable, "-c", BARE_LOOP_CODE, str(seconds)],
         cwd=REPO,
@@ -272,6 +291,7 @@ def bare_loop(seconds: float) -> dict:
         "jitter_p99_ms": _ms(late, 99),
         "jitter_max_ms": float(late.max() * 1000),
         "priority": doc["priority"],
+        "stolen_ms_per_s": 1000 * (stolen_s() - s0) / (time.monotonic() - w0),
     }
 
 
@@ -385,8 +405,9 @@ def _markdown(doc: dict, seconds: float, runs: int, tasks, hog: bool) -> str:
             + (", then as many with a CPU hog" if hog else ""),
             "",
             "| row | completed | missed periods | jitter p50 / p99 / max | state age p99 / max "
-            "| tracking err p50 / p99 / max | final pos vs lockstep (max) | twin late steps |",
-            "|---|---|---|---|---|---|---|---|",
+            "| tracking err p50 / p99 / max | final pos vs lockstep (max) | twin late steps "
+            "| stolen CPU | stall graces |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for r in rows[3:]:
             md.append(
@@ -397,7 +418,8 @@ def _markdown(doc: dict, seconds: float, runs: int, tasks, hog: bool) -> str:
                 f"{_f(r['track_err_p50_mrad'], '.1f')} / {_f(r['track_err_p99_mrad'], '.1f')} / "
                 f"{_f(r['track_err_max_mrad'], '.1f')} mrad | "
                 f"{_f(r['final_pos_diff_mm_max'], '.2f')} mm | "
-                f"{r['twin_late_steps']} of {r['twin_periods']} |"
+                f"{r['twin_late_steps']} of {r['twin_periods']} | "
+                f"{_f(r.get('stolen_ms_per_s'), '.1f')} ms/s | {r.get('stall_graces', 0)} |"
             )
         fails = [(r["name"], f) for r in rows[3:] for f in r["failures"]]
         md += ["", "Pooled over all tasks:", "", "| key | no hog | with hog |", "|---|---|---|"]
@@ -412,7 +434,16 @@ def _markdown(doc: dict, seconds: float, runs: int, tasks, hog: bool) -> str:
             f"The machine's floor, a process that only waits for 2 ms deadlines ({seconds:.0f} s, "
             f"same Pacer and priority, no Zenoh, no physics): {bare['missed_period_pct']:.3f} % "
             f"missed periods, jitter p99 {bare['jitter_p99_ms']:.3f} ms, max "
-            f"{bare['jitter_max_ms']:.1f} ms ({bare['priority']}).",
+            f"{bare['jitter_max_ms']:.1f} ms ({bare['priority']}); the hypervisor took "
+            f"{_f(bare.get('stolen_ms_per_s'), '.1f')} ms/s of CPU meanwhile.",
+            "",
+            "Stolen CPU: time the hypervisor did not run this machine's virtual CPUs (the "
+            "`steal` column of /proc/stat, all CPUs, per second of wall time). A loop whose "
+            "virtual CPU is not running misses its deadline at any priority; the missed "
+            "periods above the floor come in stalls of 2-10 ms, as steal does. Stall graces: "
+            "checks after a stall of the executor's own loop that let the receive path deliver "
+            "the states queued meanwhile before judging their age (executor.run, "
+            "RECEIVE_GRACE_S = 5 ms).",
             "",
         ]
         if fails:

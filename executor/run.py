@@ -9,9 +9,11 @@
    arms a phase does not name hold their last setpoint;
 4. runs gripper phases: sends the command, keeps streaming hold setpoints, waits until the
    gripper reports done (and, for a grip, an object held);
-5. aborts on a vanished robot, a state older than `cfg.stale_s`, a robot fault, a tracking
-   error over `cfg.track_err_max`, a dropped object or a gripper timeout, and then sends a
-   final hold setpoint (the robots also hold when the executor's token goes).
+5. aborts on a vanished robot, a state older than `cfg.stale_s` (realtime, after a stall of
+   this process's own loop: judged once the receive path had RECEIVE_GRACE_S to deliver what
+   arrived meanwhile), a robot fault, a tracking error over `cfg.track_err_max`, a dropped
+   object or a gripper timeout, and then sends a final hold setpoint (the robots also hold
+   when the executor's token goes).
 
 Realtime, the 500 Hz loop does only what cannot wait (docs/realtime.md): it waits with
 link.robot_side.Pacer (sleep, then spin to the deadline), checks, sends and hands one row to
@@ -41,6 +43,14 @@ from planner.plan import Plan
 DT = P.PERIOD_S
 RING = 1024  #: setpoints kept per arm for the tracking check (2 s; a state is never older)
 SWITCH_INTERVAL_S = 0.0005  #: [s] realtime: the GIL is handed over at least this often
+#: [s] realtime: after the stream's own loop woke more than STALL_S late (this process was
+#: descheduled: a busy or virtualised machine), a state that looks older than the limit is
+#: judged only once the receive path had up to RECEIVE_GRACE_S to deliver what arrived
+#: meanwhile. The states queued behind the stall are not old; without the grace a 60 ms stall
+#: of the executor itself read as "state of 'left' is 65 ms old" while the twin was fine.
+#: A robot that really went silent is still stale after the grace (at most 5 ms later).
+STALL_S = 2 * P.PERIOD_S
+RECEIVE_GRACE_S = 0.005
 _ZERO6 = np.zeros(6)
 _ZERO6.flags.writeable = False
 
@@ -131,6 +141,9 @@ class Result:
     snapshots: list = field(default_factory=list)
     faults: dict = field(default_factory=dict)
     interrupted: bool = False  #: stopped by Ctrl-C
+    #: realtime: checks after a stall of the stream's own loop that waited for the receive
+    #: path before judging a state's age (RECEIVE_GRACE_S)
+    stall_graces: int = 0
 
 
 def _progress(msg: str) -> None:
@@ -140,9 +153,18 @@ def _progress(msg: str) -> None:
 class _Stream:
     """State of one streaming run (internal)."""
 
-    def __init__(self, plan: Plan, link: RobotLink, cfg: ExecConfig, recorder, lockstep: bool):
+    def __init__(
+        self,
+        plan: Plan,
+        link: RobotLink,
+        cfg: ExecConfig,
+        recorder,
+        lockstep: bool,
+        clock=time.monotonic,
+    ):
         self.plan, self.link, self.cfg, self.rec = plan, link, cfg, recorder
         self.lockstep = lockstep
+        self.clock = clock  #: the link's arrival times (state_wall) are on this clock
         self.arms = list(link.arms)
         self.k = 0  # last sent seq
         self.t0_robot = {a: link.arms[a].state.t for a in self.arms}
@@ -150,7 +172,9 @@ class _Stream:
         self.sent_q = {a: SetpointRing() for a in self.arms}  # seq -> q
         self.max_err = dict.fromkeys(self.arms, 0.0)
         self.held = dict.fromkeys(self.arms, False)  # arm holds the object (after a grip)
-        self.pacer = None if lockstep else Pacer(DT, max_late=10**9)
+        self.pacer = None if lockstep else Pacer(DT, max_late=10**9, clock=clock)
+        self.late_now = 0.0  #: [s] realtime: how late this period's wait returned
+        self.stall_graces = 0  #: realtime: stale-looking states re-judged after a stall
         n = int(plan.duration / DT) + 4096
         self.lateness, self.ages, self.errs = Series(n), Series(n), Series(n)
         self._d = np.zeros(6)  # scratch for the tracking error
@@ -163,14 +187,23 @@ class _Stream:
         self.join_ticks = 50  # setpoints within which every robot must join the session
 
     # --- checks -----------------------------------------------------------------------------
+    def _receive_after_stall(self, L, now: float) -> float:
+        """The stream's own loop woke late: give the receive path up to RECEIVE_GRACE_S to
+        deliver a state that arrived after `now`; returns the time the age is judged at."""
+        self.stall_graces += 1
+        self.link.wait_for(lambda: L.state_wall > now, RECEIVE_GRACE_S)
+        return self.clock()
+
     def check(self) -> None:
-        now = time.monotonic()
+        now = self.clock()
         worst_age = worst_err = 0.0
         for a in self.arms:
             L = self.link.arms[a]
             if not L.alive:
                 raise Abort(f"robot '{a}' vanished (liveliness {self.link.prefix}/{a}/alive lost)")
             age = now - L.state_wall
+            if age > self.stale_s and self.late_now > STALL_S:
+                age = self._receive_after_stall(L, now) - L.state_wall
             worst_age = max(worst_age, age)
             if age > self.stale_s:
                 lim = self.stale_s * 1000
@@ -208,7 +241,8 @@ class _Stream:
     # --- one period -------------------------------------------------------------------------
     def pace(self) -> None:
         if self.pacer is not None:
-            self.lateness.add(self.pacer.wait())
+            self.late_now = self.pacer.wait()
+            self.lateness.add(self.late_now)
             return
         k, L, sid, w = self.k, self.link, self.link.session_id, self.window
         ok = L.wait_for(
@@ -382,7 +416,7 @@ def execute(plan: Plan, link: RobotLink, cfg: ExecConfig | None = None, recorder
     try:
         if rt is not None:
             res.priority = rt.enter()
-            st.pacer = Pacer(DT, max_late=10**9)  # the schedule starts after the set-up
+            st.pacer = Pacer(DT, max_late=10**9, clock=st.clock)  # starts after the set-up
         for i, ph in enumerate(plan.phases):
             st.phase_i = i
             if ph.is_motion:
@@ -413,6 +447,7 @@ def execute(plan: Plan, link: RobotLink, cfg: ExecConfig | None = None, recorder
     res.stream_time_s = st.k * DT
     res.wall_time_s = time.monotonic() - wall0
     res.max_track_err_rad = st.max_err
+    res.stall_graces = st.stall_graces
     res.lateness_s = st.lateness.values() if not lockstep else []
     res.state_age_s = st.ages.values()
     res.track_err_rad = st.errs.values()

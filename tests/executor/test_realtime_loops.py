@@ -130,3 +130,87 @@ def test_a_missing_setpoint_is_extrapolated_briefly_then_held_without_feed_forwa
     n = len(tw.commands)
     arm.no_setpoint()
     assert len(tw.commands) == n  # a held arm stays where hold put it
+
+
+class _StaleLink:
+    """What _Stream.check reads of the link, on a fake clock: one arm whose last state
+    arrived at `state_wall`; `wait_for` lets the fake receive path deliver a state
+    `deliver_after` [s] into the wait (None: nothing arrives) and records the waits."""
+
+    def __init__(self, clock: FakeClock, state_wall: float, deliver_after: float | None):
+        from link import protocol as P
+
+        self.clock, self.deliver_after = clock, deliver_after
+        self.prefix, self.session_id = "bicell", 7
+        state = P.State(
+            t=0.0,
+            q=np.zeros(6),
+            qd=np.zeros(6),
+            gripper_width=0.05,
+            applied_seq=0,
+            mode=int(P.Mode.TRACKING),
+            faults=0,
+            session=7,
+        )
+        self.arms = {"left": SimpleNamespace(alive=True, state=state, state_wall=state_wall)}
+        self.waits: list[float] = []
+
+    def wait_for(self, pred, timeout: float) -> bool:
+        self.waits.append(timeout)
+        if self.deliver_after is not None and self.deliver_after <= timeout:
+            self.clock.advance(self.deliver_after)
+            self.arms["left"].state_wall = self.clock()
+        else:
+            self.clock.advance(timeout)
+        return bool(pred())
+
+
+def _stream(link: _StaleLink, clock: FakeClock):
+    from executor.run import ExecConfig, _Stream
+
+    plan = SimpleNamespace(q_start={"left": np.zeros(6)}, duration=1.0, phases=[])
+    return _Stream(plan, link, ExecConfig(), None, lockstep=False, clock=clock)
+
+
+def test_after_its_own_stall_the_executor_lets_queued_states_arrive_before_judging_age():
+    from executor.run import RECEIVE_GRACE_S
+
+    c = FakeClock(100.0)
+    link = _StaleLink(c, state_wall=100.0 - 0.060, deliver_after=0.0004)  # 60 ms "old"
+    st = _stream(link, c)
+    st.late_now = 0.058  # the stream's own wait returned 58 ms late: this process stalled
+    st.check()  # no abort: the state queued behind the stall arrives 0.4 ms into the wait
+    assert link.waits == [RECEIVE_GRACE_S] and st.stall_graces == 1
+    assert st.ages.values() == pytest.approx([0.0])
+
+
+def test_a_silent_robot_is_still_stale_after_the_grace_and_without_a_stall_at_once():
+    from executor.run import RECEIVE_GRACE_S, Abort
+
+    c = FakeClock(100.0)
+    link = _StaleLink(c, state_wall=100.0 - 0.060, deliver_after=None)  # the twin froze
+    st = _stream(link, c)
+    st.late_now = 0.058
+    with pytest.raises(Abort, match=r"state of 'left' is 65 ms old \(limit 50 ms\)"):
+        st.check()
+    assert link.waits == [RECEIVE_GRACE_S]  # judged 5 ms later, not more
+    c2 = FakeClock(100.0)
+    link2 = _StaleLink(c2, state_wall=100.0 - 0.051, deliver_after=0.0001)
+    st2 = _stream(link2, c2)
+    st2.late_now = 0.0001  # on time: the executor did not stall, the robot went quiet
+    with pytest.raises(Abort, match=r"state of 'left' is 51 ms old"):
+        st2.check()
+    assert link2.waits == [] and st2.stall_graces == 0
+
+
+def test_stolen_cpu_time_is_the_steal_column_of_proc_stat(tmp_path):
+    import os
+
+    from executor.bench import stolen_s
+
+    f = tmp_path / "stat"
+    f.write_text("cpu  1430161 298979 204687 469132 1701 0 11463 9588 0 0\ncpu0 1 2 3\n")
+    assert stolen_s(str(f)) == pytest.approx(9588 / os.sysconf("SC_CLK_TCK"))
+    f.write_text("cpu  1 2 3\n")  # a kernel without the column
+    assert stolen_s(str(f)) == 0.0
+    assert stolen_s(str(tmp_path / "missing")) == 0.0
