@@ -720,11 +720,14 @@ class SequencePlanner:
         # place: H home while R to the place (directly when free, else via pre-place), on the
         # branch of the chosen place configuration
         q_place = None
-        if c.direct:
-            try:
+        q_h = self.q[H]
+        self.q[H] = self.scene.cell.home(H)  # the place is chosen, as the filter checks it,
+        if c.direct:  # with H at home (where it will be): at its retreat pose it can block
+            try:  # the filter's branch
                 q_place = self.key_config(R, pp["place"], "place", q_ref=qk.get("pl"))
             except MotionError:
                 q_place = None
+        self.q[H] = q_h
         to_pl = None
         if q_place is not None:  # checked with H at home: H goes there first if not together
             q_h = self.q[H]
@@ -739,19 +742,24 @@ class SequencePlanner:
                 f"{H} home, {R} to place",
             )
         else:
+            q_h = self.q[H]
+            self.q[H] = self.scene.cell.home(H)
             try:
                 q_prepl = self.key_config(R, pp["preplace"], "pre-place", q_ref=qk.get("pl"))
             except MotionError:
                 if q_place is None:
+                    self.q[H] = q_h
                     raise
                 q_prepl = None  # no free pre-place: a planned move to the place itself
+            self.q[H] = q_h
             if q_prepl is not None:
                 self.parallel(
                     (H, self.scene.cell.home(H), f"{H} -> home"),
                     (R, q_prepl, f"{R} regrasp -> pre-place"),
                     f"{H} home, {R} to pre-place",
                 )
-                self.cartesian(R, pp["preplace"], pp["place"], "approach", f"{R} approach place")
+                self.cartesian(R, pp["preplace"], pp["place"], "approach", f"{R} approach place",
+                               q_end=q_place)  # fmt: skip
             else:
                 self.parallel(
                     (H, self.scene.cell.home(H), f"{H} -> home"),

@@ -241,6 +241,31 @@ class SceneSelection:
                      "degenerate": sum(p.degenerate for p in pops)}  # fmt: skip
         return x, stats
 
+    def raise_fingers(self, G: np.ndarray, use: str, rounds: int = 2) -> tuple[np.ndarray, int]:
+        """Grasps G (n, 4, 4, object frame) whose closed fingers reach into the support
+        (finger_clearance < FINGER_MARGIN: pads taller than a flat object sitting on a plate
+        or the table) moved up, in the world, until they clear it, where the pads still close
+        on the object (else left as they are: the screen rejects them). -> (grasps, how many
+        were moved)."""
+        G = G.copy()
+        T_obj = (self.ctx.T_init if use == "pick" else self.ctx.T_target).double().numpy()
+        up = T_obj[:3, :3].T @ np.array([0.0, 0.0, 1.0])  # world up in the object frame
+        moved = np.zeros(len(G), bool)
+        for _ in range(rounds):
+            Gt = torch.as_tensor(G, dtype=torch.float32)
+            clr = self.finger_clearance(Gt, use).numpy()
+            low = clr < FINGER_MARGIN
+            if not low.any():
+                break
+            Gn = G[low].copy()
+            Gn[:, :3, 3] += (FINGER_MARGIN + 0.001 - clr[low])[:, None] * up
+            _, hit = self._span(torch.as_tensor(Gn, dtype=torch.float32))
+            ok = hit.numpy() & (clr[low] > -0.03)  # at most 3 cm: a deeper one is another grasp
+            idx = np.flatnonzero(low)[ok]
+            G[idx] = Gn[ok]
+            moved[idx] = True
+        return G, int(moved.sum())
+
     # --- 2. screen -----------------------------------------------------------------------
     def sdf_clearance(self, T: np.ndarray) -> np.ndarray:
         """Least sphere clearance [m] (n,) of the gripper + wrist at world poses T (n, 4, 4)."""
@@ -426,9 +451,13 @@ class SceneSelection:
             smc.update(st)
             G = s.prior.to_pose(x, s.sampler.feats).detach()
             G64 = _np64(G)
+            Pn = sc.proposals
+            for u, rows in (("pick", slice(0, Pn)), ("place", slice(Pn, 2 * Pn))):
+                G64[rows], n_up = self.raise_fingers(G64[rows], u)
+                counts[f"{u}_raised"] += n_up
+            G = torch.as_tensor(G64, dtype=G.dtype)
             t1 = self.clock()
             timing["propose_s"] += t1 - t0
-            Pn = sc.proposals
             Tus = dict(zip(USES, (ctx.scene.task.T_world_object_init,
                                   ctx.scene.task.T_world_object_target)))  # fmt: skip
             rows = {u: np.arange(Pn) + (0 if u == "pick" else Pn) for u in USES}

@@ -305,3 +305,27 @@ def test_closed_fingers_under_the_support_are_screened_out_and_the_exact_check_a
             width={"left": w, "right": f.stroke}, held=Held("left", Gi),
         )  # fmt: skip
         assert free.any() != deep
+
+
+def test_a_grasp_with_its_fingertips_in_the_support_is_raised_until_they_clear_it(cup):
+    """Pads taller than the object is high above its support: the proposal is moved up (in
+    the world) until the closed fingers clear it, if the pads still close on the object."""
+    from planner.selection.scene import FINGER_MARGIN
+    from twin.gripper import gripper_geometry
+
+    ss = SceneSelection(cup)
+    g = gripper_geometry()
+    tip = max(c[2] + h[2] for _n, c, h, side in g.boxes if side)
+    T0 = cup.ctx.scene.task.T_world_object_init
+    p = T0[:3, 3]
+    deep = _down([p[0], p[1], tip - 0.004])  # fingertips 4 mm inside the table
+    lost = _down([p[0], p[1], tip - 0.2])  # 20 cm deep: not a repair, left for the screen
+    G = np.linalg.inv(T0) @ np.stack([deep, lost])
+    G2, n = ss.raise_fingers(G, "pick")
+    assert n == 1
+    clr = ss.finger_clearance(torch.as_tensor(G2, dtype=torch.float32), "pick").numpy()
+    assert clr[0] >= FINGER_MARGIN - 1e-4 and clr[0] < FINGER_MARGIN + 0.003
+    np.testing.assert_allclose(G2[1], G[1])
+    up = (T0 @ G2[0])[:3, 3] - deep[:3, 3]
+    np.testing.assert_allclose(up[:2], 0, atol=1e-9)
+    assert 0.004 < up[2] < 0.009
