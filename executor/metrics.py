@@ -40,9 +40,44 @@ def goal_pose(plan: Plan, res: Result) -> tuple[np.ndarray | None, str]:
     return None, "unknown (no world/objects from the robot side)"
 
 
+def _snapshot_pose(res: Result, name: str) -> np.ndarray | None:
+    for s in res.snapshots:
+        if s.name == name and s.object_pose is not None:
+            return pose_to_T(*s.object_pose)
+    return None
+
+
+def failure_note(res: Result, pos_err: float | None, ang_err: float | None) -> str:
+    """One line saying why an execution does not count (DESIGN 9 Exec), "" when it does.
+
+    Aborted: the executor's reason and the phase it stopped in. Completed: how far the object
+    ended from its target and, when the place snapshot has it, where it was released and how
+    far it moved after the release (tipped, rolled, knocked by the retreat)."""
+    if not res.ok:
+        where = f" (phase '{res.abort_phase}')" if res.abort_phase else ""
+        return f"{res.reason}{where}"
+    if res.object_dropped:
+        return "object dropped"
+    if pos_err is None:
+        return "object pose unknown (no world/objects from the robot side)"
+    if pos_err <= POS_TOL_M and ang_err <= ANGLE_TOL_DEG:
+        return ""
+    note = f"object {pos_err * 1000:.0f} mm and {ang_err:.0f} deg from its target"
+    T_place, goal = _snapshot_pose(res, "place"), goal_pose(None, res)[0]
+    if T_place is not None and goal is not None and res.object_final is not None:
+        p_rel, a_rel = pose_error(T_place, goal)
+        p_mov, a_mov = pose_error(pose_to_T(*res.object_final), T_place)
+        note += (
+            f" (released {p_rel * 1000:.0f} mm and {a_rel:.0f} deg from it, then moved "
+            f"{p_mov * 1000:.0f} mm and {a_mov:.0f} deg)"
+        )
+    return note
+
+
 def run_metrics(plan: Plan, res: Result) -> dict:
     """metrics.json: the plan's own metrics plus final_pos_err_m, final_angle_err_deg,
-    dropped, exec_success, and execution figures."""
+    dropped, exec_success, exec_note (why it does not count, one line; "" when it does) and
+    execution figures."""
     m = dict(plan.metrics) if isinstance(plan.metrics, dict) else {}
     goal, goal_src = goal_pose(plan, res)
     pos_err = ang_err = None
@@ -63,6 +98,7 @@ def run_metrics(plan: Plan, res: Result) -> dict:
         dropped=bool(res.object_dropped),
         exec_success=success,
         exec_pct=100.0 if success else 0.0,
+        exec_note=failure_note(res, pos_err, ang_err),
         completed=res.ok,
         reason=res.reason,
         clock=res.clock,
@@ -101,4 +137,6 @@ def summary_lines(m: dict) -> list[str]:
             f"dropped: {'yes' if m['dropped'] else 'no'}; "
             f"exec_success: {'yes' if m['exec_success'] else 'no'}"
         )
+    if m.get("exec_note") and m["completed"]:
+        lines.append(f"  exec: {m['exec_note']}")
     return lines

@@ -118,8 +118,8 @@ def run_one(planner: Planner, twin: Twin, config: str, seed: int, pairs: int | N
     )
     if not v.ok:
         row["note"] = f"{len(v.collisions)} colliding samples, {len(v.limit_violations)} limits"
-    elif not rep.result.ok:
-        row["note"] = f"execution: {rep.result.reason}"
+    elif not rep.exec_success:
+        row["note"] = f"execution: {rep.note}"
     return row
 
 

@@ -31,6 +31,7 @@ class Replay:
     T_world_object: np.ndarray | None  #: final object pose
     exec_success: bool  #: DESIGN 9 Exec: completed, within 2 cm and 15 deg, never dropped
     result: Result  #: what the executor reports (reason when it aborted)
+    note: str = ""  #: why the execution does not count (one line), "" when it does
 
 
 def replay_plan(plan: Plan, twin: Twin | None = None, cfg: ExecConfig | None = None) -> Replay:
@@ -54,4 +55,5 @@ def replay_plan(plan: Plan, twin: Twin | None = None, cfg: ExecConfig | None = N
         T_world_object=None if res.object_final is None else pose_to_T(*res.object_final),
         exec_success=m["exec_success"],
         result=res,
+        note=m["exec_note"],
     )

@@ -128,6 +128,7 @@ class Result:
     stream_time_s: float = 0.0
     wall_time_s: float = 0.0
     abort_wall: float | None = None  #: time.time() when the abort was decided
+    abort_phase: str = ""  #: name of the phase that was running when it aborted
     max_track_err_rad: dict = field(default_factory=dict)
     dropped_messages: dict = field(default_factory=dict)  #: robot-side counters per arm
     lateness_s: list = field(default_factory=list)  #: realtime: send time - schedule
@@ -434,6 +435,7 @@ def execute(plan: Plan, link: RobotLink, cfg: ExecConfig | None = None, recorder
     except Abort as e:
         res.abort_wall = time.time()
         res.reason = str(e)
+        res.abort_phase = plan.phases[st.phase_i].name if plan.phases else ""
     except KeyboardInterrupt:
         res.abort_wall = time.time()
         res.reason = "interrupted (Ctrl-C)"

@@ -386,3 +386,46 @@ def test_frozen_twin_is_stale_state(cup_plan_path, tmp_path):
     assert rc == 1 and "ms old (limit 200 ms)" in err, err
     m = json.loads(summ.read_text())
     print(f"stale-state abort {1000 * (m['abort_wall'] - t_stop):.0f} ms after the twin froze")
+
+
+def _result(**kw):
+    from executor.run import Result, Snapshot
+
+    T = {"target": ((0.5, 0.2, 0.1), (1.0, 0.0, 0.0, 0.0))}
+    c, s = np.cos(np.radians(45) / 2), np.sin(np.radians(45) / 2)
+    place = Snapshot("place", 9.0, {}, {}, ((0.5, 0.212, 0.1), (1.0, 0.0, 0.0, 0.0)))
+    base = dict(ok=True, reason="completed", target=T["target"], snapshots=[place])
+    base["object_final"] = ((0.5, 0.234, 0.1), (c, s, 0.0, 0.0))  # 34 mm, 45 deg about x
+    base.update(kw)
+    return Result(**base)
+
+
+def test_a_failed_execution_always_carries_a_one_line_note():
+    from executor.metrics import run_metrics
+    from planner.plan import Plan
+
+    plan = Plan("t", "", 0, {}, {}, {}, {}, [])
+    m = run_metrics(plan, _result())
+    assert not m["exec_success"]
+    assert m["exec_note"] == (
+        "object 34 mm and 45 deg from its target "
+        "(released 12 mm and 0 deg from it, then moved 22 mm and 45 deg)"
+    )
+    near = _result(object_final=((0.5, 0.21, 0.1), (1.0, 0.0, 0.0, 0.0)))
+    m = run_metrics(plan, near)
+    assert m["exec_success"] and m["exec_note"] == ""
+    dropped = _result(
+        ok=False,
+        reason="object dropped by 'right' (gripper no longer holds it)",
+        abort_phase="left home, right to pre-place",
+        object_dropped=True,
+    )
+    m = run_metrics(plan, dropped)
+    assert m["exec_note"] == (
+        "object dropped by 'right' (gripper no longer holds it) "
+        "(phase 'left home, right to pre-place')"
+    )
+    m = run_metrics(plan, _result(target=None, snapshots=[]))
+    assert m["exec_note"] == "object pose unknown (no world/objects from the robot side)"
+    for m in (run_metrics(plan, r) for r in (_result(), dropped)):
+        assert "\n" not in m["exec_note"] and m["exec_note"]
