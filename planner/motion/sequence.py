@@ -25,7 +25,7 @@ import numpy as np
 
 from planner.motion.cartesian import CartesianError, line_poses, track_line
 from planner.motion.collision import CellChecker, Held, SpherePrecheck
-from planner.motion.keyconfig import IKRefiner, KeyConfigError, solve_key_config
+from planner.motion.keyconfig import IKRefiner, KeyConfigError, nearest_turn, solve_key_config
 from planner.motion.paths import PathError, plan_path
 from planner.motion.timing import TimingError, Trajectory, dedupe, time_jerk, time_stops
 from planner.plan import Phase
@@ -412,6 +412,8 @@ class SequencePlanner:
                 q_end = self.key_config(arm, T1, name)
             except MotionError:
                 q_end = None
+        else:  # the same pose, each joint's turn nearest where the arm is
+            q_end = nearest_turn(q_end, self.q[arm])
         if q_end is not None:
             Q = np.linspace(self.q[arm], q_end, 21)
             if not line or self._line_dev(arm, Q, T0, T1) <= self.cfg.line_tolerance:
@@ -504,7 +506,10 @@ class SequencePlanner:
                                   exclude)  # fmt: skip
         except KeyConfigError as e:
             raise MotionError(f"key pose '{name}': {e}") from None
-        return kc.q
+        # the turn of each joint nearest where the arm is (the IK and the filter give the
+        # value nearest home: after a wrist has turned, the next key pose would otherwise
+        # be reached by turning it back a whole turn, through whatever is in the way)
+        return nearest_turn(kc.q, self.q[arm])
 
     def _update_object(self) -> None:
         """Where the object is now (it moves with the gripper that holds it)."""
@@ -676,6 +681,7 @@ class SequencePlanner:
         self._add_motion("move", f"{H} home -> pre-pick", {H: self.move(H, q_prepick, "pre-pick")})
         self.cartesian(H, pp["prepick"], key.pk, "approach", f"{H} approach pick", q_end=q_pk)
         self.grip(H, key.pk, f"{H} grip (pick)", stage="pick")
+        keys["pk"] = {H: self.q[H].copy()}  # where the arm is (the turns it took there)
         # handover: H to HO (directly when free, else via the lift) while R goes to pre-regrasp
         q_save = dict(self.q)
         q_ho = self.key_config(H, key.ho, "ho", q_given=qk.get("ho"))
@@ -716,6 +722,7 @@ class SequencePlanner:
             raise err
         self.cartesian(R, pp["prerg"], key.rg, "approach", f"{R} approach regrasp", q_end=q_rg)
         self.handover_release(H, R, key.rg, f"{H} release (handover)")
+        keys["ho"], keys["rg"] = {H: self.q[H].copy()}, {R: self.q[R].copy()}
         self.retreat(H, key.ho, pp["ho_retreat"], f"{H} retreat")
         # place: H home while R to the place (directly when free, else via pre-place), on the
         # branch of the chosen place configuration

@@ -73,3 +73,37 @@ def test_without_alternatives_the_failure_names_the_segment(bridge, monkeypatch)
     sp = SequencePlanner(scene, P, MotionConfig(regrasp_alternatives=0))
     with pytest.raises(MotionError, match="home -> pre-regrasp'.*no path"):
         sp.plan(key, {"rg": far, "prerg": far_pre})
+
+
+def test_key_configurations_take_the_turn_nearest_the_arm():
+    """A pose reached with a wrist one turn away from where the arm is: the same pose one
+    turn nearer (within the joint range; the elbow's +-pi range never changes)."""
+    from planner.motion.keyconfig import nearest_turn
+
+    here = np.array([0.2, -1.2, 1.6, -4.65, 0.3, 1.7])
+    q = np.array([0.2, -1.2, 1.6, 1.25, 0.3, 1.7 + 2 * np.pi - 0.1])
+    out = nearest_turn(q, here)
+    np.testing.assert_allclose(out, [0.2, -1.2, 1.6, 1.25 - 2 * np.pi, 0.3, 1.6])
+    np.testing.assert_allclose(np.cos(out), np.cos(q))
+    np.testing.assert_allclose(np.sin(out), np.sin(q))
+    # never out of range: 6.0 - 2 pi is in range, 6.0 - 4 pi is not
+    edge = nearest_turn(np.array([0, 0, 3.0, 0, 0, 6.0]), np.array([0, 0, -3.0, 0, 0, -7.0]))
+    np.testing.assert_allclose(edge, [0, 0, 3.0, 0, 0, 6.0 - 2 * np.pi])
+
+
+def test_a_plan_records_the_key_configurations_it_passes(bridge):
+    """plan.key_configs are the configurations the arms are in at the grips and the place
+    (the bound of Traj delta is computed from them)."""
+    scene, P, key, *_ = bridge
+    res = SequencePlanner(scene, P).plan(key)
+    plan = build_plan(scene, key, res)
+    H, R = res.roles
+    i_pick, i_rg = plan.phase_index("grip", "pick"), plan.phase_index("grip", "regrasp")
+    last = {}
+    for ph in plan.phases[: i_rg + 1]:
+        for a in ph.arms if ph.is_motion else ():
+            last[a] = ph.q[a][-1]
+        if ph is plan.phases[i_pick]:
+            np.testing.assert_allclose(res.key_configs["pk"][H], last[H])
+    np.testing.assert_allclose(res.key_configs["rg"][R], last[R])
+    np.testing.assert_allclose(res.key_configs["ho"][H], last[H])
