@@ -159,6 +159,43 @@ def summarise(name: str, runs: list[dict], tier: str | None = None) -> dict:
     return row
 
 
+def _tuple_record(kp, q_key, roles) -> dict:
+    """A tuple as plain lists (key poses, the filter's key configurations, the roles): a
+    failed one is kept in the results so that `--replay` plans it again."""
+    return {
+        "key_poses": {k: np.asarray(v).tolist() for k, v in kp.as_dict().items()},
+        "q_key": {k: np.asarray(v).tolist() for k, v in (q_key or {}).items()},
+        "roles": list(roles) if roles else None,
+    }
+
+
+def replay(path: str, log) -> int:
+    """Plan the failed tuples stored in a motion-bench results file again (the selection
+    is not re-run: it is not deterministic under load); prints each outcome."""
+    import json
+
+    from planner.api import Planner
+    from planner.motion import KeyPoses
+
+    runs = [r for r in json.loads(Path(path).read_text())["runs"] if r.get("tuple")]
+    planners = {}
+    for r in runs:
+        t = r["tuple"]
+        pl = planners.get(r["task"]) or planners.setdefault(r["task"], Planner(r["task"]))
+        kp = KeyPoses(**{k: np.array(v) for k, v in t["key_poses"].items()})
+        q_key = {k: np.array(v) for k, v in t["q_key"].items()}
+        t0 = time.perf_counter()
+        try:
+            res = pl.sequence.plan(kp, q_key, roles=tuple(t["roles"]) if t["roles"] else None)
+            v = verify_plan(build_plan(pl.scene, kp, res), pl.scene)
+            log(f"[replay] {r['task']} seed {r['seed']} tuple {r['rank']}: planned in "
+                f"{time.perf_counter() - t0:.2f} s, verified {'ok' if v.ok else 'NO'} "
+                f"(was: {r['note']})")  # fmt: skip
+        except MotionError as e:
+            log(f"[replay] {r['task']} seed {r['seed']} tuple {r['rank']}: FAILED {e}")
+    return 0
+
+
 def run_task(task: str, seeds: int, tuples: int, log) -> list[dict]:
     from planner.api import Planner, _tuple_roles
 
@@ -178,7 +215,9 @@ def run_task(task: str, seeds: int, tuples: int, log) -> list[dict]:
             except MotionError as e:
                 dt = time.perf_counter() - t0
                 out.append({"task": task, "seed": seed, "rank": rank, "planned": False,
-                            "note": str(e), "motion_time_s": dt})  # fmt: skip
+                            "note": str(e), "motion_time_s": dt,
+                            "tuple": _tuple_record(kp, q_key, _tuple_roles(sel, rank)),
+                            "blocked": dict(sp.blocked)})  # fmt: skip
                 log(f"[motion-bench] {task} seed {seed} tuple {rank}: FAILED {e}")
                 continue
             dt = time.perf_counter() - t0
@@ -213,6 +252,7 @@ def run_task(task: str, seeds: int, tuples: int, log) -> list[dict]:
                 "max_v_ratio": v.max_v_ratio,
                 "plan_duration_s": plan.duration,
                 "planners": res.planners,
+                "blocked": res.blocked,
                 "exact_checks": res.checks.get("exact", 0),
             }
             out.append(r)
@@ -234,7 +274,10 @@ def main(argv=None) -> int:
     ap.add_argument("--no-suite", action="store_true")
     ap.add_argument("--suite-per-tier", type=int, default=None, help="first N suite tasks per tier")
     ap.add_argument("--out", default="results/motion_bench")
+    ap.add_argument("--replay", default=None, help="plan the failed tuples of a results file")
     args = ap.parse_args(argv)
+    if args.replay:
+        return replay(args.replay, lambda m: print(m, flush=True))
     import torch
 
     torch.set_num_threads(1)

@@ -65,7 +65,11 @@ def track_line(
 
     def reach(q, s):
         qpos[ix.qpos] = q
-        q_new, perr, rerr, _ = refiner.refine(qpos, line_pose(T0, T1, s), iters=30)
+        T = line_pose(T0, T1, s)
+        q_new, perr, rerr, _ = refiner.refine(qpos, T, iters=30)
+        if perr > POS_TOL or rerr > ROT_TOL:  # slow convergence (near a limit): more steps
+            qpos[ix.qpos] = q_new
+            q_new, perr, rerr, _ = refiner.refine(qpos, T, iters=100)
         return q_new, perr <= POS_TOL and rerr <= ROT_TOL, perr
 
     def advance(q, s_a, s_b, depth):

@@ -99,6 +99,7 @@ class MotionResult:
     time_s: float = 0.0
     roles: tuple[str, str] = ("left", "right")  #: (holding, receiving)
     checks: dict = field(default_factory=dict)  #: exact / sphere-checked / rejected counts
+    blocked: dict = field(default_factory=dict)  #: segment -> what blocked its straight move
 
 
 def coarse_first(n: int, stride: int = 8) -> np.ndarray:
@@ -782,5 +783,6 @@ class SequencePlanner:
         st1 = dict(self.checker.stats) | {f"sphere_{k}": v for k, v in self.pre.stats.items()}
         checks = {k: st1[k] - st0.get(k, 0) for k in st1}
         return MotionResult(
-            self.phases, keys, q_start, self.planners, time.perf_counter() - t0, (H, R), checks
-        )
+            self.phases, keys, q_start, self.planners, time.perf_counter() - t0, (H, R), checks,
+            dict(self.blocked),
+        )  # fmt: skip
