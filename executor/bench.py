@@ -42,6 +42,7 @@ from twin.cell import ARMS, UR12E_VMAX, load_cell
 from twin.files import machine, write_results
 
 PLAN_CACHE = REPO / "runs" / "exec-bench" / "plans"
+STOLEN_LOW = 2.0  #: [ms/s] runs below this much stolen CPU are reported apart
 HOG_CODE = (
     "import sys, time\n"
     "end = time.monotonic() + float(sys.argv[1])\n"
@@ -227,6 +228,7 @@ def run_tasks(tasks, runs: int, hog: bool, tmp: Path, log=print) -> tuple[list[d
         for kind in ("rt", "hog") if hog else ("rt",):
             results, reasons, diffs, twin = [], [], [], []
             stolen = wall = 0.0
+            per_run = []  # (missed periods %, stolen ms per s) of each run
             for i in range(runs):
                 h = Hog(plan.duration + 120.0) if kind == "hog" else None
                 s0, w0 = stolen_s(), time.monotonic()
@@ -236,6 +238,10 @@ def run_tasks(tasks, runs: int, hog: bool, tmp: Path, log=print) -> tuple[list[d
                     if h is not None:
                         h.stop()
                 stolen, wall = stolen + stolen_s() - s0, wall + time.monotonic() - w0
+                ds, dw = stolen_s() - s0, time.monotonic() - w0
+                late = np.asarray(res.lateness_s if res is not None else [], float)
+                missed = float(100 * np.mean(late > DT)) if late.size else float("nan")
+                per_run.append([missed, 1000 * ds / dw if dw > 0 else float("nan")])
                 results.append(res)
                 twin.append(ts)
                 why = problem if res is None else res.reason
@@ -262,6 +268,7 @@ def run_tasks(tasks, runs: int, hog: bool, tmp: Path, log=print) -> tuple[list[d
             #: [ms per s of wall time, all CPUs] taken by the hypervisor during the runs
             row["stolen_ms_per_s"] = 1000 * stolen / wall if wall > 0 else None
             row["stall_graces"] = sum(r.stall_graces for r in results if r is not None)
+            row["per_run_missed_pct_stolen_ms_per_s"] = per_run
             rows.append(row)
             pooled[kind] += results
     return rows, pooled
@@ -429,6 +436,18 @@ def _markdown(doc: dict, seconds: float, runs: int, tasks, hog: bool) -> str:
             f"| completed | {doc['realtime_completed']}/{doc['realtime_runs']} | "
             f"{doc.get('hog_completed', 'n/a')}/{doc.get('hog_runs', 'n/a')} |"
         )
+        pr = [x for r in rows[3:] for x in r.get("per_run_missed_pct_stolen_ms_per_s", [])]
+        pr = np.array([x for x in pr if np.all(np.isfinite(x))]).reshape(-1, 2)
+        lo, hi = pr[pr[:, 1] < STOLEN_LOW], pr[pr[:, 1] >= STOLEN_LOW]
+        if len(pr):
+            md += [
+                "",
+                f"Runs by stolen CPU: {len(lo)} runs with less than {STOLEN_LOW:.0f} ms/s stolen "
+                f"missed {_f(lo[:, 0].mean() if len(lo) else None, '.3f')} % of their periods "
+                f"on average, {len(hi)} runs with more missed "
+                f"{_f(hi[:, 0].mean() if len(hi) else None, '.3f')} % "
+                "(`per_run_missed_pct_stolen_ms_per_s` in the JSON rows).",
+            ]
         md += [
             "",
             f"The machine's floor, a process that only waits for 2 ms deadlines ({seconds:.0f} s, "
