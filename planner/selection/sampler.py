@@ -42,12 +42,15 @@ class SceneConfig:
     proposals: int = 384
     keep: int = 40  #: screened grasps checked exactly per use (pick / place) and arm
     handovers: int = 12  #: handover candidates per (pick, place) pair (6 -> 12: 4 % less travel)
-    cf_target: int = 40  #: stop adding batches once this many tuples are feasible
-    #: [s] once a tuple is feasible, no further batch starts after this (on an idle machine
-    #: the batches, not the clock, decide, so a seed gives the same selection)
+    #: stop adding batches once this many tuples are feasible (20: enough for the ranking and
+    #: the motion alternatives; a second batch costs 1-2 s of CPU)
+    cf_target: int = 20
+    #: [s] of the selection's own CPU time: once a tuple is feasible, no further batch starts
+    #: after this (CPU, not wall time: other jobs on the machine do not cut the batches, so
+    #: a seed gives the same selection; a batch takes 1-2 s of CPU here)
     time_budget_s: float = 4.0
-    #: [s] no further batch starts after this even when nothing is feasible yet (a task with
-    #: no feasible tuple ends within it, plus the batch under way)
+    #: [s] wall time: no further batch starts after this even when nothing is feasible yet (a
+    #: task with no feasible tuple ends within it, plus the batch under way)
     max_time_s: float = 10.0
     max_batches: int = 3
     #: a use (pick or place) with no exact-feasible grasp after a batch has this many times

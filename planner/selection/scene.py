@@ -116,10 +116,16 @@ class GraspPool:
 class SceneSelection:
     """The `scene` mode on the models and context of a Selector."""
 
-    def __init__(self, selector, clock=time.perf_counter):
+    def __init__(self, selector, clock=time.perf_counter, budget_clock=None):
+        """clock: wall time, for the timings and the max_time_s cap; budget_clock: what
+        time_budget_s is counted in (default: this process's CPU time, so that a busy
+        machine does not cut the batches short: the same seed, the same selection; a test
+        passes the same fake clock to both)."""
         self.s = selector
         self.ctx = selector.ctx
         self.clock = clock
+        self.budget_clock = budget_clock or (clock if clock is not time.perf_counter
+                                             else time.process_time)  # fmt: skip
         cell = self.ctx.scene.cell
         self.cell_roles = (cell.holding_arm, cell.receiving_arm)
         self.base_pos = {a: cell.T_world_base(a)[:3, 3] for a in self.cell_roles}
@@ -138,9 +144,12 @@ class SceneSelection:
         task = self.ctx.scene.task
         self.prim = {u: PrimitiveSDF(self.ctx.scene, near=T[:3, 3]) for u, T in
                      zip(USES, (task.T_world_object_init, task.T_world_object_target))}  # fmt: skip
-        fp, side = finger_points(FINGER_SPACING)
-        self.finger_pts = torch.as_tensor(fp, dtype=torch.float32)
-        self.finger_side = torch.as_tensor(side, dtype=torch.float32)
+        # surface points of the fingers: fine for the screen, coarse for steering proposals
+        self.fingers = {}
+        for name, sp in (("fine", FINGER_SPACING), ("coarse", 1.5 * FINGER_SPACING)):
+            fp, side = finger_points(sp)
+            self.fingers[name] = (torch.as_tensor(fp, dtype=torch.float32),
+                                  torch.as_tensor(side, dtype=torch.float32))  # fmt: skip
         # the closed fingers are checked where they close: at the pick, and at the place
         # pose `place_clearance` above the target, where motion releases
         self.T_close = {"pick": self.ctx.T_init.clone(), "place": self.ctx.T_target.clone()}
@@ -160,7 +169,8 @@ class SceneSelection:
         back = T.clone()
         back[:, :3, 3] = T[:, :3, 3] - self.s.motion.pregrasp_offset * T[:, :3, 2]
         e = object_penetration(self.ctx, G, self.params) + self.fit_energy(G)
-        e = e + (torch.relu(FINGER_MARGIN - self.finger_clearance(G, use)) / 0.01).pow(2)
+        fc = self.finger_clearance(G, use, points="coarse")
+        e = e + (torch.relu(FINGER_MARGIN - fc) / 0.01).pow(2)
         for P in (T, back):
             d = self.sdf(sphere_centres(P, S)) - S[:, 3]
             e = e + (torch.relu(SCREEN_MARGIN - d) / 0.01).pow(2).sum(-1)
@@ -187,7 +197,7 @@ class SceneSelection:
         bad = ~hit | (2 * span > gripper_geometry().stroke - 0.005)
         return 4.0 * bad.to(G.dtype)
 
-    def finger_clearance(self, G: torch.Tensor, use: str) -> torch.Tensor:
+    def finger_clearance(self, G: torch.Tensor, use: str, points: str = "fine") -> torch.Tensor:
         """Least distance [m] (n,) of the fingers, closed on the object, to the primitive
         fixtures (negative: inside one) for object-frame grasps G (n, 4, 4) where they
         close (`T_close[use]`): a fingertip under a plate's edge at the pick, or into the
@@ -195,8 +205,9 @@ class SceneSelection:
         G = G.detach().to(torch.float32)
         span, _ = self._span(G)
         w = (2 * span).clamp(max=gripper_geometry().stroke)
-        pts = self.finger_pts[None].repeat(len(G), 1, 1)
-        pts[..., 0] += self.finger_side[None] * w[:, None] / 2
+        fp, side = self.fingers[points]
+        pts = fp[None].repeat(len(G), 1, 1)
+        pts[..., 0] += side[None] * w[:, None] / 2
         T = self.T_close[use] @ G
         pw = pts @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
         return self.prim[use](pw).amin(-1)
@@ -420,7 +431,7 @@ class SceneSelection:
         s, ctx, sc = self.s, self.ctx, cfg.scene
         # at most `proposals` per use, and 2 N when N tuples are asked for fewer
         sc = replace(sc, proposals=min(sc.proposals, max(64, 2 * cfg.pairs)))
-        t_start = self.clock()
+        t_start, cpu_start = self.clock(), self.budget_clock()
         timing = Counter()
         counts: Counter = Counter()
         roles = [self.cell_roles]
@@ -437,9 +448,10 @@ class SceneSelection:
         P_obj = ctx.perception.P_object
         batches, smc = 0, Counter()
         for b in range(sc.max_batches):
-            cf, spent = sum(t["ok"] for t in tuples), self.clock() - t_start
+            cf = sum(t["ok"] for t in tuples)
+            spent, wall = self.budget_clock() - cpu_start, self.clock() - t_start
             if b > 0 and (
-                cf >= sc.cf_target or (cf > 0 and spent > sc.time_budget_s) or spent > sc.max_time_s
+                cf >= sc.cf_target or (cf > 0 and spent > sc.time_budget_s) or wall > sc.max_time_s
             ):
                 break
             batches += 1

@@ -212,6 +212,14 @@ def test_further_batches_until_the_cf_target_or_the_time_budget(cup):
     # 10 s per clock reading: the budget is spent by the first batch, which found a tuple
     late = run(StepClock(10.0), time_budget_s=5.0, max_time_s=1e9, **never)
     assert late.cf >= 1 and late.screen["batches"] == 1
+    # a busy machine: wall time runs (10 s per reading), this process's CPU time does not;
+    # the budget is counted in CPU time, so all batches run, as on an idle machine
+    sc = SceneConfig(proposals=128, keep=12, handovers=2, max_batches=3, time_budget_s=5.0,
+                     max_time_s=1e9, **never)  # fmt: skip
+    busy = SceneSelection(cup, clock=StepClock(10.0), budget_clock=StepClock(0.0)).run(
+        SamplerConfig(mode=SCENE, seed=0, pairs=64, scene=sc)
+    )
+    assert busy.screen["batches"] == 3 and busy.cf == frozen.cf
 
     # with nothing feasible (no grasp reaches a confidence floor above 1) the budget does
     # not stop the search, max_time_s does
