@@ -8,7 +8,12 @@ from planner.motion.keyconfig import POS_TOL, ROT_TOL, IKRefiner
 
 
 class CartesianError(RuntimeError):
-    """The straight move could not be tracked."""
+    """The straight move could not be tracked; `partial` holds the joint waypoints tracked
+    before it failed (from the start)."""
+
+    def __init__(self, msg: str, partial: np.ndarray | None = None):
+        super().__init__(msg)
+        self.partial = partial
 
 
 def line_poses(T0: np.ndarray, T1: np.ndarray, step: float = 0.005) -> list[np.ndarray]:
@@ -56,7 +61,8 @@ def track_line(
     [rad] (near a wrist or elbow singularity the joints turn fast for a small tool move),
     the step is halved, up to `max_halvings` times: a continuous joint path shrinks with the
     step and is kept (denser there; the timing slows the tool to the joint limits), a jump
-    to another IK branch does not, and raises CartesianError."""
+    to another IK branch does not, and raises CartesianError. A step that does not converge
+    (the site stalls short of the line) is halved at most twice: that does not shrink."""
     qpos = qpos_context.copy()
     ix = refiner.ix
     d = np.linalg.norm(T1[:3, 3] - T0[:3, 3])
@@ -69,7 +75,7 @@ def track_line(
         q_new, perr, rerr, _ = refiner.refine(qpos, T, iters=30)
         if perr > POS_TOL or rerr > ROT_TOL:  # slow convergence (near a limit): more steps
             qpos[ix.qpos] = q_new
-            q_new, perr, rerr, _ = refiner.refine(qpos, T, iters=100)
+            q_new, perr, rerr, _ = refiner.refine(qpos, T, iters=60)
         return q_new, perr <= POS_TOL and rerr <= ROT_TOL, perr
 
     def advance(q, s_a, s_b, depth):
@@ -78,10 +84,13 @@ def track_line(
         if ok and jump <= max_joint_step:
             W.append(q_new.copy())
             return q_new
-        if depth >= max_halvings:
-            if not ok:
-                raise CartesianError(f"segment '{name}': tracking lost ({perr * 1000:.1f} mm)")
-            raise CartesianError(f"segment '{name}': joint jump near a singularity")
+        if depth >= max_halvings or (not ok and depth >= 2):  # a stall does not shrink
+            why = (
+                f"tracking lost ({perr * 1000:.1f} mm)"
+                if not ok
+                else "joint jump near a singularity"
+            )
+            raise CartesianError(f"segment '{name}': {why}", np.asarray(W))
         mid = 0.5 * (s_a + s_b)
         return advance(advance(q, s_a, mid, depth + 1), mid, s_b, depth + 1)
 

@@ -69,8 +69,19 @@ class IKRefiner:
     def refine(self, qpos: np.ndarray, T_world_grasp: np.ndarray, iters: int = 50):
         """Refine qpos (nq,) so the grasp site reaches T_world_grasp.
 
-        Returns (q (6,), position error [m], rotation error [rad], iterations).
+        Returns (q (6,), position error [m], rotation error [rad], iterations). When the
+        collision-avoidance limit keeps the site from its target (an arm link within 5 mm of
+        a fixture at a pose the exact check finds free), again without it: the caller
+        checks collisions exactly anyway.
         """
+        out = self._refine(qpos, T_world_grasp, iters, self.limits)
+        if (out[1] > POS_TOL or out[2] > ROT_TOL) and len(self.limits) > 1:
+            out2 = self._refine(qpos, T_world_grasp, iters, self.limits[:1])
+            if out2[1] + 0.1 * out2[2] < out[1] + 0.1 * out[2]:
+                return out2
+        return out
+
+    def _refine(self, qpos, T_world_grasp, iters, limits):
         self.cfg.update(qpos.copy())
         target = mink.SE3.from_rotation_and_translation(
             mink.SO3.from_matrix(T_world_grasp[:3, :3]), T_world_grasp[:3, 3]
@@ -82,7 +93,7 @@ class IKRefiner:
             perr, rerr = float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:]))
             if perr <= POS_TOL * 0.2 and rerr <= ROT_TOL * 0.2:
                 break
-            v = mink.solve_ik(self.cfg, [self.task], 0.1, "daqp", damping=1e-6, limits=self.limits)
+            v = mink.solve_ik(self.cfg, [self.task], 0.1, "daqp", damping=1e-6, limits=limits)
             mask = np.zeros(self.cfg.model.nv, bool)
             mask[self.ix.dof] = True
             v[~mask] = 0.0  # only this arm moves

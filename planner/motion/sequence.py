@@ -73,6 +73,8 @@ class MotionConfig:
     check_resolution: float = 0.01  #: [rad] dense check of planner segments and shortcuts
     parallel: bool = True  #: let both arms move together where that is collision-free
     line_tolerance: float = 0.005  #: [m] an approach may leave its straight line by this
+    #: [m] ... and by this where the line cannot be tracked (a wrist singularity on it)
+    singular_line_tolerance: float = 0.010
     direct: bool = True  #: pick -> handover and regrasp -> place as one free move when free
     lift_heights: tuple = (0.03, 0.06)  #: [m] shorter lifts tried before lift_height
     #: [m] when no lift is free (a ceiling or shelf over the object) the pick is extracted
@@ -426,6 +428,8 @@ class SequencePlanner:
         try:
             W = track_line(self.refiners[arm], self._qpos(), self.q[arm], T0, T1, name)
         except CartesianError as e:
+            if line and q_end is not None and self._near_line(arm, kind, name, e, q_end, T0, T1):
+                return
             raise MotionError(str(e)) from None
         tr = self._time(W, name, arm, tcp=True)
         if not free_many(tr.q):
@@ -438,6 +442,36 @@ class SequencePlanner:
             )
         self.planners[name] = "line"
         self._add_motion(kind, name, {arm: tr})
+
+    def _near_line(self, arm, kind, name, err, q_end, T0, T1) -> bool:
+        """When the line cannot be tracked (a wrist singularity on it): a joint-space
+        approach to q_end within `singular_line_tolerance` of the line, collision-free at
+        every 2 ms sample: the straight joint move, or the tracked part of the line then
+        the straight joint move from where tracking stopped, whichever stays nearer the
+        line (measured on the timed samples). Adds it and returns True, else False."""
+        _, free_many = self._checks(arm)
+        q0 = self.q[arm]
+        paths = [np.array([q0, q_end])]
+        if err.partial is not None and len(err.partial) > 1:
+            paths.append(np.vstack([err.partial, q_end[None]]))
+        best = None
+        for W in paths:
+            try:
+                tr = self._time(W, name, arm, tcp=True)
+            except MotionError:
+                continue
+            dev = self._line_dev(arm, tr.q[:: max(1, len(tr.q) // 60)], T0, T1)
+            if best is None or dev < best[0]:
+                best = (dev, tr, len(W))
+        if best is None or best[0] > self.cfg.singular_line_tolerance:
+            return False
+        dev, tr, n = best
+        if not free_many(tr.q):
+            return False
+        how = "joint" if n == 2 else "line, then joint"
+        self.planners[name] = f"{how} ({dev * 1000:.1f} mm off the line: {err})"
+        self._add_motion(kind, name, {arm: tr})
+        return True
 
     def _short_lift(self, arm: str, T_pk: np.ndarray, q_ho: np.ndarray, heights) -> tuple | None:
         """Lift by the first of `heights` [m] from which the straight joint move to q_ho is

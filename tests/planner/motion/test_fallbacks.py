@@ -107,3 +107,24 @@ def test_a_plan_records_the_key_configurations_it_passes(bridge):
             np.testing.assert_allclose(res.key_configs["pk"][H], last[H])
     np.testing.assert_allclose(res.key_configs["rg"][R], last[R])
     np.testing.assert_allclose(res.key_configs["ho"][H], last[H])
+
+
+def test_an_approach_through_the_wrist_singularity_stays_near_its_line():
+    """suite_medium_05's approved tuple: the regrasp approach line crosses wrist_2 = 0,
+    where mink's tracking stalls ('tracking lost'). The approach is then the joint-space
+    move within singular_line_tolerance (10 mm) of the line, and the plan verifies at 2 ms;
+    with that tolerance at the usual 5 mm the tuple fails as before."""
+    d = json.loads((DATA / "suite_medium_05_singular_tuple.json").read_text())
+    key = KeyPoses(**{k: np.array(v) for k, v in d["key_poses"].items()})
+    q_key = {k: np.array(v) for k, v in d["q_key"].items()}
+    scene = build_scene(d["task"])
+    P = perceive(scene).P_object
+    res = SequencePlanner(scene, P).plan(key, q_key, roles=tuple(d["roles"]))
+    how = res.planners[f"{d['roles'][1]} approach regrasp"]
+    assert "off the line" in how
+    assert float(how.split("(")[1].split(" mm")[0]) <= 10.0
+    v = verify_plan(build_plan(scene, key, res), scene)
+    assert v.ok, v.collisions[:2] or v.limit_violations[:2]
+    strict = SequencePlanner(scene, P, MotionConfig(singular_line_tolerance=0.005))
+    with pytest.raises(MotionError, match="approach regrasp"):
+        strict.plan(key, q_key, roles=tuple(d["roles"]))
