@@ -201,22 +201,36 @@ class CellChecker:
             half=m.geom_size[t].copy(),
             tol=tol,
         )
+        top = self._table["c"][2] + self._table["half"][2]
+        self._table["thresh"] = top - tol + h + r  # a centre above this: no end below the top
+        owner = self._geom_owner[link]
+        self._table["sel"] = {
+            arms: np.isin(owner, [1 if a == "left" else 2 for a in arms])
+            for arms in (("left",), ("right",), ("left", "right"), ("right", "left"))
+        }
 
-    def _through_table(self) -> tuple[int, float] | None:
+    def _through_table(self, arms: tuple[str, ...] | None = None) -> tuple[int, float] | None:
         """(robot geom, depth below the table top [m], negative) of the first link end in
-        the table's footprint below its top, else None (see _init_table_rule)."""
+        the table's footprint below its top, else None (see _init_table_rule); arms: only
+        these arms' links (default: both)."""
         T = self._table
         if T is None:
             return None
         d = self.d
-        top = T["c"][2] + T["half"][2]
-        z = d.geom_xpos[T["ids"], 2]
-        near = z - T["reach"] < top - T["tol"]
+        sel = T["sel"][arms] if arms is not None else slice(None)
+        z = d.geom_xpos[T["ids"][sel], 2]
+        near = z < T["thresh"][sel]
         if not near.any():
             return None
-        ids = T["ids"][near]
+        sub = np.flatnonzero(near) if arms is None else np.flatnonzero(sel)[near]
+        return self._table_ends(sub)
+
+    def _table_ends(self, sub: np.ndarray) -> tuple[int, float] | None:
+        T, d = self._table, self.d
+        top = T["c"][2] + T["half"][2]
+        ids = T["ids"][sub]
         pos, ax = d.geom_xpos[ids], d.geom_xmat[ids][:, [2, 5, 8]]
-        r, h, cap = T["r"][near], T["h"][near], T["capsule"][near]
+        r, h, cap = T["r"][sub], T["h"][sub], T["capsule"][sub]
         # lowest point of each end disc (cylinder) or end sphere (capsule)
         drop = np.where(cap, r, r * np.sqrt(np.maximum(0.0, 1.0 - ax[:, 2] ** 2)))
         for sgn in (1.0, -1.0):
@@ -331,7 +345,16 @@ class CellChecker:
             ipos, iR = self.m.body_ipos[b].copy(), self._obj_iR
         stats = self.stats
         kin, col = mujoco.mj_kinematics, mujoco.mj_collision
-        table, through = self._table is not None, self._through_table
+        # the table rule: the static arms' links once (a state with them through the table
+        # always collides), the moving arms' per check
+        static = tuple(a for a in ARMS if a not in arms)
+        stuck = bool(static) and self._through_table(static) is not None
+        table = self._table is not None
+        if table:
+            T = self._table
+            sel = T["sel"][arms if len(arms) == 1 or arms in T["sel"] else tuple(ARMS)]
+            t_ids, t_thr, t_sub = T["ids"][sel], T["thresh"][sel], np.flatnonzero(sel)
+            ends = self._table_ends
         qpos, site_xmat, site_xpos = d.qpos, d.site_xmat, d.site_xpos
         geom_xpos, geom_xmat = d.geom_xpos, d.geom_xmat
         body_xpos, body_xmat, body_xipos, body_ximat = d.xpos, d.xmat, d.xipos, d.ximat
@@ -344,9 +367,14 @@ class CellChecker:
             for a_, q_ in zip(adrs[1:], more, strict=True):
                 qpos[a_] = q_
             kin(m, d)
-            if table and through():
-                stats["exact"] += 1
-                return False
+            if table:
+                if stuck:
+                    stats["exact"] += 1
+                    return False
+                near = geom_xpos[t_ids, 2] < t_thr
+                if near.any() and ends(t_sub[near]) is not None:
+                    stats["exact"] += 1
+                    return False
             if moves_object:
                 Rs = site_xmat[site].reshape(3, 3)
                 R = Rs @ R_go
