@@ -96,7 +96,8 @@ def check_throughput(planner, n: int = 1000, rounds: int = 3, seed: int = 0) -> 
     Q = rng.uniform(lo, hi, (n, 6))
     ch.set_state(home)
     pre.context()
-    t_exact, t_sphere, t_both, exact_hits, rejected = [], [], [], None, None
+    t_exact, t_fast, t_sphere, t_both, exact_hits, rejected = [], [], [], [], None, None
+    agree = True
     for _ in range(rounds):
         t0 = time.perf_counter()
         hits = []
@@ -105,6 +106,12 @@ def check_throughput(planner, n: int = 1000, rounds: int = 3, seed: int = 0) -> 
             hits.append(ch.collides())
         t_exact.append(time.perf_counter() - t0)
         exact_hits = np.array(hits)
+        t0 = time.perf_counter()
+        free = ch.arm_free_fn(H, home)  # what the motion's dense checks use
+        fast = [not free(q) for q in Q]
+        t_fast.append(time.perf_counter() - t0)
+        agree &= bool(np.array_equal(fast, exact_hits))
+        ch.set_state(home)
         t0 = time.perf_counter()
         rej = pre.rejects({H: Q, R: home[R]})
         t_sphere.append(time.perf_counter() - t0)
@@ -118,6 +125,8 @@ def check_throughput(planner, n: int = 1000, rounds: int = 3, seed: int = 0) -> 
     return {
         "states": n,
         "exact_checks_per_s": n / float(np.median(t_exact)),
+        "exact_arm_fn_checks_per_s": n / float(np.median(t_fast)),
+        "arm_fn_agrees": agree,
         "sphere_checks_per_s": n / float(np.median(t_sphere)),
         "sphere_then_exact_checks_per_s": n / float(np.median(t_both)),
         "colliding_pct": 100.0 * float(exact_hits.mean()),
@@ -396,13 +405,17 @@ def markdown(p: dict, args) -> str:
         "",
         "## Collision checks per second (states drawn like OMPL's)",
         "",
-        "| task | exact /s | sphere /s | sphere then exact /s | colliding % | sphere rejects % "
-        "| rejected, exact free |",
-        "|---|---|---|---|---|---|---|",
+        "exact: set_state + collides; exact, arm fn: `CellChecker.arm_free_fn` (one context, "
+        "one arm's joints per check: what the motion's dense checks use; same verdicts).",
+        "",
+        "| task | exact /s | exact, arm fn /s | same verdicts | sphere /s | sphere then exact /s "
+        "| colliding % | sphere rejects % | rejected, exact free |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for t, c in p["check_throughput"].items():
         md.append(
-            f"| {t} | {c['exact_checks_per_s']:.0f} | {c['sphere_checks_per_s']:.0f} | "
+            f"| {t} | {c['exact_checks_per_s']:.0f} | {c['exact_arm_fn_checks_per_s']:.0f} | "
+            f"{'yes' if c['arm_fn_agrees'] else 'NO'} | {c['sphere_checks_per_s']:.0f} | "
             f"{c['sphere_then_exact_checks_per_s']:.0f} | {c['colliding_pct']:.1f} | "
             f"{c['sphere_rejected_pct']:.1f} | {c['sphere_rejected_exact_free']} |"
         )
