@@ -137,3 +137,20 @@ def test_ompl_falls_back_to_the_joint_range_when_the_box_has_no_path():
     assert np.abs(p.waypoints[:, 1]).max() > np.pi / 2  # found outside the first box
     assert all(_tall_wall(q) for q in interpolate(p.waypoints, 0.01))
     assert p.checks > 2 * 3000  # the two box queries spent their budgets first
+
+
+def test_ompl_stops_on_its_check_budget_not_on_the_clock():
+    """A query with no path and a slow checker: each OMPL try ends after its budget of
+    validity checks (plus the few of its last iteration), whatever the checker's speed."""
+    import re
+    import time
+
+    def slow_wall(q):
+        time.sleep(1e-4)
+        return abs(q[0]) > 0.3
+
+    a, b = np.array([-1.0, 0, 0, 0, 0, 0]), np.array([1.0, 0, 0, 0, 0, 0])
+    with pytest.raises(PathError) as e:
+        plan_path(slow_wall, a, b, "slow", attempts=2, check_budget=200, timeout_s=60.0)
+    used = int(re.search(r"(\d+) states checked", str(e.value)).group(1))
+    assert 400 <= used <= 400 + 2 * 50
