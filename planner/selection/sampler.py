@@ -45,10 +45,12 @@ class SceneConfig:
     #: stop adding batches once this many tuples are feasible (20: enough for the ranking and
     #: the motion alternatives; a second batch costs 1-2 s of CPU)
     cf_target: int = 20
+    #: once a tuple is feasible, at most this many batches in all (a count, not a clock: the
+    #: same seed gives the same selection on a busy machine; a batch takes 1-2 s of CPU)
+    feasible_batches: int = 2
     #: [s] of the selection's own CPU time: once a tuple is feasible, no further batch starts
-    #: after this (CPU, not wall time: other jobs on the machine do not cut the batches, so
-    #: a seed gives the same selection; a batch takes 1-2 s of CPU here)
-    time_budget_s: float = 4.0
+    #: after this (None: no limit besides feasible_batches)
+    time_budget_s: float | None = None
     #: [s] wall time: no further batch starts after this even when nothing is feasible yet (a
     #: task with no feasible tuple ends within it, plus the batch under way)
     max_time_s: float = 10.0
@@ -86,8 +88,11 @@ class SceneConfig:
     def __post_init__(self):
         if self.roles not in ROLE_POLICIES:
             raise ValueError(f"roles must be one of {', '.join(ROLE_POLICIES)}, got '{self.roles}'")
-        if min(self.proposals, self.keep, self.handovers, self.max_batches) < 1:
-            raise ValueError("proposals, keep, handovers and max_batches must be >= 1")
+        if min(self.proposals, self.keep, self.handovers, self.max_batches,
+               self.feasible_batches) < 1:  # fmt: skip
+            raise ValueError(
+                "proposals, keep, handovers, max_batches and feasible_batches must be >= 1"
+            )
         if not 0.0 <= self.w_conf <= 1.0 or self.starved_boost < 1:
             raise ValueError("0 <= w_conf <= 1 and starved_boost >= 1 are required")
 

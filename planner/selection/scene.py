@@ -451,7 +451,10 @@ class SceneSelection:
             cf = sum(t["ok"] for t in tuples)
             spent, wall = self.budget_clock() - cpu_start, self.clock() - t_start
             if b > 0 and (
-                cf >= sc.cf_target or (cf > 0 and spent > sc.time_budget_s) or wall > sc.max_time_s
+                cf >= sc.cf_target
+                or (cf > 0 and b >= sc.feasible_batches)
+                or (cf > 0 and sc.time_budget_s is not None and spent > sc.time_budget_s)
+                or wall > sc.max_time_s
             ):
                 break
             batches += 1

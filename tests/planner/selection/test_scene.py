@@ -203,17 +203,20 @@ def test_further_batches_until_the_cf_target_or_the_time_budget(cup):
             SamplerConfig(mode=SCENE, seed=0, pairs=64, scene=sc)
         )
 
-    never = dict(cf_target=10**6)
+    never = dict(cf_target=10**6, feasible_batches=3)
     frozen = run(StepClock(0.0), **never)
     assert frozen.cf >= 1 and frozen.screen["batches"] == 3  # target never reached: all
     assert frozen.screen["pick_proposed"] == 3 * 128
+    # by default, once a tuple is feasible, two batches at most: a count, not a clock
+    two = run(StepClock(0.0), cf_target=10**6)
+    assert two.cf >= 1 and two.screen["batches"] == 2
     reached = run(StepClock(0.0), cf_target=1)
     assert reached.cf >= 1 and reached.screen["batches"] == 1
     # 10 s per clock reading: the budget is spent by the first batch, which found a tuple
     late = run(StepClock(10.0), time_budget_s=5.0, max_time_s=1e9, **never)
     assert late.cf >= 1 and late.screen["batches"] == 1
     # a busy machine: wall time runs (10 s per reading), this process's CPU time does not;
-    # the budget is counted in CPU time, so all batches run, as on an idle machine
+    # a CPU budget (time_budget_s) is counted in CPU time, so all batches run, as when idle
     sc = SceneConfig(proposals=128, keep=12, handovers=2, max_batches=3, time_budget_s=5.0,
                      max_time_s=1e9, **never)  # fmt: skip
     busy = SceneSelection(cup, clock=StepClock(10.0), budget_clock=StepClock(0.0)).run(
