@@ -52,8 +52,10 @@ class SceneConfig:
     #: after this (None: no limit besides feasible_batches)
     time_budget_s: float | None = None
     #: [s] wall time: no further batch starts after this even when nothing is feasible yet (a
-    #: task with no feasible tuple ends within it, plus the batch under way)
-    max_time_s: float = 10.0
+    #: task with no feasible tuple ends within it, plus the batch under way). A backstop: the
+    #: batches (max_batches, 1-2 s of CPU each) bound the work; 10 s of wall time cut the
+    #: search to one batch under a benchmark's load and lost three feasible suite tasks
+    max_time_s: float = 30.0
     max_batches: int = 3
     #: a use (pick or place) with no exact-feasible grasp after a batch has this many times
     #: more of its screened grasps scored and checked exactly in the next (measured on two
