@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from planner.motion.sequence import MotionConfig
+from planner.motion.sequence import MotionConfig, held_width
 from planner.selection import SCENE, SamplerConfig, SceneConfig, Selector
 from planner.selection.filter import TupleFilter
 from planner.selection.resample import (
@@ -182,6 +182,29 @@ def test_a_blocked_place_pose_or_pre_place_is_rejected_by_the_filter(cup):
     f = TupleFilter(cup.ctx.scene, P, MotionConfig(place_clearance=-0.03))
     r = f.run(kp.pk[None], kp.ho[None], kp.rg[None], kp.pl[None], roles=tuple(s.roles))
     assert r.cf == 0 and r.lost["pl_pre"] == 1
+
+
+def test_the_handover_is_checked_with_both_grippers_closed_and_the_release_opening(cup):
+    """The filter's handover state: both grippers on the object, then the holding one at
+    the first free opening of the motion's release widths; grippers that touch there are
+    rejected by the filter (rg_collision), not left to the motion."""
+    from planner.motion.sequence import release_widths
+
+    s = cup.select(SamplerConfig(mode=SCENE, seed=0, pairs=48, scene=SMALL))
+    assert s.feasible, s.reason
+    H, R = s.roles
+    q = {k: np.asarray(next(iter(v.values()))) for k, v in s.q.items()}
+    kp = s.keyposes()
+    f = cup.filter
+    G_pk = np.linalg.inv(kp.pk) @ f.T0
+    G_pl = np.linalg.inv(kp.pl) @ f.T1
+    w_pk, w_pl = held_width(G_pk, f.P), held_width(G_pl, f.P)
+    w = f._handover_release(H, R, q["ho"], q["rg"], w_pk, w_pl, G_pk, G_pl)
+    assert w in release_widths(w_pk, f.motion, f.stroke)
+    # the receiving gripper where the holding one is: the grippers overlap, no tuple
+    sol = f._ik(R, kp.ho[None])
+    q_same = sol.q[0, np.flatnonzero(sol.ok[0])[0]]
+    assert f._handover_release(H, R, q["ho"], q_same, w_pk, w_pl, G_pk, G_pl) is None
 
 
 # --- the adaptive budget ------------------------------------------------------------------
