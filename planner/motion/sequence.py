@@ -195,6 +195,8 @@ def pre_poses(key: KeyPoses | dict, cfg: MotionConfig) -> dict[str, np.ndarray]:
         # the shorter lifts, highest first: a list of poses (or batches)
         "short_lifts": [_offset(k["pk"], up=h) for h in sorted(cfg.lift_heights, reverse=True)],
         "prerg": _offset(k["rg"], back=cfg.pregrasp_offset),
+        # halfway along the regrasp approach (the filter checks the line between the ends)
+        "prerg_mid": _offset(k["rg"], back=cfg.pregrasp_offset / 2),
         "ho_retreat": _offset(k["ho"], back=cfg.retreat_offset),
         "place": place,
         "preplace": preplace,

@@ -6,7 +6,9 @@ holding gripper carries the object, the other arm at home) and RG (the receiving
 at the object held at HO). Grippers are opened to the grasp's width plus a clearance, the
 holding gripper is closed on the object. The RG stage also requires the pre-regrasp pose
 (RG backed off along its approach, where the receiving arm waits during the handover) to be
-reachable and free with the holding arm at HO: the motion generator starts the regrasp there.
+reachable and free with the holding arm at HO: the motion generator starts the regrasp there;
+and halfway along that approach (`prerg_mid`: a gripper that clears the other at both ends
+can cross it in between).
 
 Every other pose the motion visits (`pre_poses()` of planner.motion.sequence, from the same
 MotionConfig the motion uses) is checked too, on the IK branch nearest its key
@@ -262,7 +264,8 @@ class TupleFilter:
         return out
 
     def tuple_check(self, H, R, pick: GraspCheck, place: GraspCheck, G_pk, ho_sol, j,
-                    rg_sol, prerg_sol, ret_sol=None, fast: bool = False):  # fmt: skip
+                    rg_sol, prerg_sol, ret_sol=None, fast: bool = False,
+                    mid_sol=None):  # fmt: skip
         """Handover, regrasp (+ pre-regrasp) and the holding arm's retreat for a tuple whose
         pick and place passed: -> (key configurations, None) or (None, lost stage).
         ho_sol, rg_sol, prerg_sol, ret_sol: IK solutions (row j) of HO (holding arm), RG,
@@ -272,7 +275,8 @@ class TupleFilter:
         at most the 3 RG and 2 pre-RG branches nearest: the same stages, about 5x fewer
         collision checks, possibly other branches."""
         if fast:
-            return self._tuple_fast(H, R, pick, place, ho_sol, j, rg_sol, prerg_sol, ret_sol)
+            return self._tuple_fast(H, R, pick, place, ho_sol, j, rg_sol, prerg_sol, ret_sol,
+                                    mid_sol)  # fmt: skip
         home = self.home
         held = Held(H, G_pk)
         w_pk, w_pl = pick.width, place.width
@@ -319,6 +323,8 @@ class TupleFilter:
         )
         w_rel = None
         for cand in ranked:
+            if not self._approach_free(R, mid_sol, j, cand[1], {H: q_ho}, ctx_rg):
+                continue
             w_rel = self._handover_release(H, R, q_ho, cand[1], w_pk, w_pl, G_pk, place.G)
             if w_rel is not None:
                 q_prerg, q_rg, q_pl = cand
@@ -332,7 +338,15 @@ class TupleFilter:
                 return None, "ho_pre"
         return {"pk": q_pk, "ho": q_ho, "prerg": q_prerg, "rg": q_rg, "pl": q_pl}, None
 
-    def _tuple_fast(self, H, R, pick, place, ho_sol, j, rg_sol, prerg_sol, ret_sol):
+    def _approach_free(self, R, mid_sol, j, q_rg, state, ctx) -> bool:
+        """The regrasp approach halfway between pre-RG and RG is free (on RG's branch);
+        True when not checked (mid_sol None)."""
+        if mid_sol is None or not self.check_pre_poses:
+            return True
+        return self._nearest_free(R, mid_sol, j, q_rg, state, ctx) is not None
+
+    def _tuple_fast(self, H, R, pick, place, ho_sol, j, rg_sol, prerg_sol, ret_sol,
+                    mid_sol=None):  # fmt: skip
         home = self.home
         held = Held(H, pick.G)
         w_pk, w_pl = pick.width, place.width
@@ -351,6 +365,8 @@ class TupleFilter:
             for q_pl in place.branches[:2]:
                 br_rg = self._first_free(R, rg_sol, j, q_pl, {H: q_ho}, ctx_rg, n=2, tries=3)
                 for q_rg in br_rg:
+                    if not self._approach_free(R, mid_sol, j, q_rg, {H: q_ho}, ctx_rg):
+                        continue
                     w_rel = self._handover_release(H, R, q_ho, q_rg, w_pk, w_pl, pick.G, place.G)
                     if w_rel is None:
                         continue
@@ -383,6 +399,7 @@ class TupleFilter:
         s_pk, s_pl = self.pick_ik(H, pk), self.place_ik(R, pl)
         s_ho, s_rg = self._ik(H, ho), self._ik(R, rg)
         s_prerg, s_ret = self._ik(R, pp["prerg"]), self._ik(H, pp["ho_retreat"])
+        s_mid = self._ik(R, pp["prerg_mid"])
         res = FilterResult(feasible=np.zeros(N, bool), lost={s: 0 for s in STAGES})
         for i in range(N):
             pick = self.pick_check(H, R, i, s_pk, pk[i])
@@ -393,7 +410,8 @@ class TupleFilter:
             if not place.ok:
                 res.lost[place.lost] += 1
                 continue
-            q, lost = self.tuple_check(H, R, pick, place, pick.G, s_ho, i, s_rg, s_prerg, s_ret)
+            q, lost = self.tuple_check(H, R, pick, place, pick.G, s_ho, i, s_rg, s_prerg, s_ret,
+                                       mid_sol=s_mid)  # fmt: skip
             if q is None:
                 res.lost[lost] += 1
                 continue

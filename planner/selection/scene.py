@@ -590,6 +590,7 @@ class SceneSelection:
             pp = pre_poses({"pk": hoF, "ho": hoF, "rg": rgF, "pl": rgF}, self.s.motion)
             s_ho, s_rg = f._ik(H, hoF), f._ik(R, rgF)
             s_pre, s_ret = f._ik(R, pp["prerg"]), f._ik(H, pp["ho_retreat"])
+            s_mid = f._ik(R, pp["prerg_mid"])
             clear = (self.sdf_clearance(hoF) > sc.screen_clearance) & (
                 self.sdf_clearance(rgF) > sc.screen_clearance
             )
@@ -618,7 +619,8 @@ class SceneSelection:
                     r = p * m + c
                     pick = picks.check[i]
                     q, why = f.tuple_check(H, R, pick, places.check[j], pick.G, s_ho, r,
-                                           s_rg, s_pre, s_ret, fast=True)  # fmt: skip
+                                           s_rg, s_pre, s_ret, fast=True,
+                                           mid_sol=s_mid)  # fmt: skip
                     rec.update(ho=HO[p, c], rg=RG[p, c])
                     if q is not None:
                         rec.update(ok=True, q=q)
