@@ -102,17 +102,21 @@ class IKRefiner:
         return self.cfg.q[self.ix.qpos].copy(), perr, rerr, n
 
 
-def nearest_turn(q: np.ndarray, q_near: np.ndarray) -> np.ndarray:
+def nearest_turn(q: np.ndarray, q_near: np.ndarray, margin: float = 0.5) -> np.ndarray:
     """q with each joint moved by whole turns (2 pi) to the value nearest q_near, within the
     UR12e's joint range (the same pose and collision state: one more or one less turn of a
-    joint). The elbow (range +-pi) never changes."""
+    joint), keeping `margin` [rad] from the range's ends where a turn can. The elbow (range
+    +-pi) never changes."""
     from twin.cell import UR12E_Q_MAX, UR12E_Q_MIN
 
     q, q_near = np.asarray(q, float), np.asarray(q_near, float)
     cand = q[None] + 2 * np.pi * np.arange(-2, 3)[:, None]  # (5, 6): q itself in the middle
     ok = (cand >= UR12E_Q_MIN - 1e-9) & (cand <= UR12E_Q_MAX + 1e-9)
     ok[2] = True  # q itself, even if the caller's value is outside the range
-    cost = np.where(ok, np.abs(cand - q_near[None]), np.inf)
+    # a turn within `margin` of the range's end is taken only when it is the only one: the
+    # short moves that follow a key pose (approach, lift) must not run into the limit
+    room = np.minimum(cand - UR12E_Q_MIN, UR12E_Q_MAX - cand) >= margin
+    cost = np.where(ok, np.abs(cand - q_near[None]) + np.where(room, 0.0, 4 * np.pi), np.inf)
     return cand[np.argmin(cost, axis=0), np.arange(len(q))]
 
 

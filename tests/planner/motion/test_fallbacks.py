@@ -89,6 +89,11 @@ def test_key_configurations_take_the_turn_nearest_the_arm():
     # never out of range: 6.0 - 2 pi is in range, 6.0 - 4 pi is not
     edge = nearest_turn(np.array([0, 0, 3.0, 0, 0, 6.0]), np.array([0, 0, -3.0, 0, 0, -7.0]))
     np.testing.assert_allclose(edge, [0, 0, 3.0, 0, 0, 6.0 - 2 * np.pi])
+    # a turn 0.2 rad from the range's end is not taken (the approach after a key pose ran
+    # into wrist_1's -2 pi limit on suite_medium_04) unless asked for with margin 0
+    q, near = np.array([0, 0, 0, 0.2, 0, 0]), np.array([0, 0, 0, -6.0, 0, 0])
+    assert nearest_turn(q, near)[3] == pytest.approx(0.2)
+    assert nearest_turn(q, near, margin=0.0)[3] == pytest.approx(0.2 - 2 * np.pi)
 
 
 def test_a_plan_records_the_key_configurations_it_passes(bridge):
