@@ -111,3 +111,53 @@ def finger_points(spacing: float = 0.005) -> tuple[np.ndarray, np.ndarray]:
         pts.append(g)
         side.append(np.full(len(g), float(sd)))
     return np.concatenate(pts), np.concatenate(side)
+
+
+def gripper_boxes(width: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centres (n, K, 3) and half extents (K, 3) of the gripper's collision boxes in its grasp
+    frame (axis-aligned there), the fingers at openings width (n,) [m]."""
+    from twin.gripper import gripper_geometry
+
+    boxes = gripper_geometry().boxes
+    c = np.array([b[1] for b in boxes], float)
+    h = np.array([b[2] for b in boxes], float)
+    side = np.array([b[3] for b in boxes], float)
+    C = np.repeat(c[None], len(width), 0)
+    C[..., 0] += side[None] * np.asarray(width, float)[:, None] / 2
+    return C, h
+
+
+def grippers_overlap(GA, wA, GB, wB, margin: float = 0.0) -> np.ndarray:
+    """Whether two grippers, at poses GA and GB (P, 4, 4) in one frame with openings wA, wB
+    (P,), intersect (any collision box of one within `margin` [m] of one of the other):
+    the separating-axis test of oriented boxes, batched (P,). At a handover both grippers
+    hold the object, so this depends on the two grasps alone, not on the arms."""
+    GA, GB = np.asarray(GA, float), np.asarray(GB, float)
+    CA, h = gripper_boxes(wA)
+    CB, _ = gripper_boxes(wB)
+    a = h + margin / 2  # (K, 3)
+    RA, RB = GA[:, :3, :3], GB[:, :3, :3]
+    pa = CA @ RA.transpose(0, 2, 1) + GA[:, None, :3, 3]  # (P, K, 3) centres, common frame
+    pb = CB @ RB.transpose(0, 2, 1) + GB[:, None, :3, 3]
+    R = RA.transpose(0, 2, 1) @ RB  # (P, 3, 3): B's axes in A's frame
+    AR = np.abs(R) + 1e-9
+    t = np.einsum("pji,pklj->pkli", RA, pb[:, None, :, :] - pa[:, :, None, :])  # (P,K,K,3)
+    A_ = a[None, :, None, :]  # (1, K, 1, 3) A's half extents per box
+    B_ = a[None, None, :, :]  # (1, 1, K, 3)
+    sep = np.zeros(t.shape[:3], bool)
+    for i in range(3):  # A's face axes
+        rb = (B_ * AR[:, None, None, i, :]).sum(-1)
+        sep |= np.abs(t[..., i]) > A_[..., i] + rb
+    for j in range(3):  # B's face axes
+        ra = (A_ * AR[:, None, None, :, j]).sum(-1)
+        tj = (t * R[:, None, None, :, j]).sum(-1)
+        sep |= np.abs(tj) > ra + B_[..., j]
+    for i in range(3):  # edge-edge axes
+        i1, i2 = (i + 1) % 3, (i + 2) % 3
+        for j in range(3):
+            j1, j2 = (j + 1) % 3, (j + 2) % 3
+            ra = A_[..., i1] * AR[:, None, None, i2, j] + A_[..., i2] * AR[:, None, None, i1, j]
+            rb = B_[..., j1] * AR[:, None, None, i, j2] + B_[..., j2] * AR[:, None, None, i, j1]
+            v = t[..., i2] * R[:, None, None, i1, j] - t[..., i1] * R[:, None, None, i2, j]
+            sep |= np.abs(v) > ra + rb
+    return (~sep).any(axis=(1, 2))

@@ -49,7 +49,7 @@ from planner.selection.energies import (
     sphere_centres,
 )
 from planner.selection.filter import STAGES, GraspCheck, l1
-from planner.selection.geomsdf import PrimitiveSDF, finger_points
+from planner.selection.geomsdf import PrimitiveSDF, finger_points, grippers_overlap
 from planner.selection.resample import Particles
 from planner.selection.sampler import SamplerConfig, SceneConfig
 from planner.selection.sdf import build_screen_sdf
@@ -66,6 +66,9 @@ FINGER_SPACING = 0.008
 #: (the exact check allows 0.5 mm); those within FINGER_MARGIN of one are checked last
 FINGER_TOL = 0.001
 FINGER_MARGIN = 0.002
+#: [m] the two grippers closed on the object must keep this apart (the exact checker's
+#: robot clearance) for a pick / place pair to be paired
+GRIPPER_GAP = 0.003
 
 
 def _np64(T: torch.Tensor) -> np.ndarray:
@@ -385,18 +388,29 @@ class SceneSelection:
         order = np.lexsort(((-score).ravel(), overlap.ravel()))
         cap = max(2, int(math.ceil(2 * n / max(1, min(A, B)))))
         use_a, use_b, out = Counter(), Counter(), []
-        for flat in order:
-            i, j = divmod(int(flat), B)
-            if not np.isfinite(score[i, j]):
+        wa = np.array([c.width for c in picks.check])
+        wb = np.array([c.width for c in places.check])
+        Ga, Gb = np.stack(picks.G), np.stack(places.G)
+        chunk = max(64, 2 * n)
+        for start in range(0, len(order), chunk):
+            cand = [divmod(int(f), B) for f in order[start : start + chunk]]
+            cand = [(i, j) for i, j in cand if np.isfinite(score[i, j])]
+            if not cand:
                 break
-            if (id(picks), i, j) in used or use_a[i] >= cap or use_b[j] >= cap:
-                continue
-            out.append((i, j))
-            used.add((id(picks), i, j))
-            use_a[i] += 1
-            use_b[j] += 1
-            if len(out) == n:
-                break
+            ii, jj = np.array(cand).T
+            # both grippers closed on the object at the regrasp: boxes that intersect
+            # (within the checker's 3 mm robot clearance) fail at any handover pose
+            hit = grippers_overlap(Ga[ii], wa[ii], Gb[jj], wb[jj], margin=GRIPPER_GAP)
+            self.grippers_hit += int(hit.sum())
+            for (i, j), h in zip(cand, hit, strict=True):
+                if h or (id(picks), i, j) in used or use_a[i] >= cap or use_b[j] >= cap:
+                    continue
+                out.append((i, j))
+                used.add((id(picks), i, j))
+                use_a[i] += 1
+                use_b[j] += 1
+                if len(out) == n:
+                    return out
         return out
 
     def handovers(self, H, R, Gp: np.ndarray, Gq: np.ndarray, m: int, gen) -> np.ndarray:
@@ -441,7 +455,7 @@ class SceneSelection:
         pools = {(u, a): GraspPool() for u in USES for a in arms_for[u]}
         rng = np.random.default_rng(cfg.seed)
         used: set = set()
-        self.overlapping = self.paired = 0
+        self.overlapping = self.paired = self.grippers_hit = 0
         tuples: list[dict] = []  # every tuple checked exactly
         lost = {k: 0 for k in STAGES}
         lost.update(ho_screen=0)
@@ -545,6 +559,7 @@ class SceneSelection:
             lost=lost,
         )
         counts["pairs"], counts["pairs_overlap"] = self.paired, self.overlapping
+        counts["pairs_grippers_hit"] = self.grippers_hit
         sel.screen = dict(counts) | {"batches": batches, **{f"smc_{k}": v for k, v in smc.items()}}
         terms = self._terms(tuples, cfg.params)
         if terms:

@@ -363,3 +363,27 @@ def test_a_grasp_with_its_fingertips_in_the_support_is_raised_until_they_clear_i
     up = (T0 @ G2[0])[:3, 3] - deep[:3, 3]
     np.testing.assert_allclose(up[:2], 0, atol=1e-9)
     assert 0.004 < up[2] < 0.009
+
+
+def test_grippers_closed_on_the_object_overlap_by_their_boxes_not_their_arms():
+    """The pair test: two grippers facing each other overlap while their fingertips reach
+    past each other's, and not when one is turned 90 deg about the approach (the fingers
+    interleave) or a few cm apart; the 3 mm gap counts."""
+    from planner.selection.geomsdf import grippers_overlap
+    from twin.gripper import gripper_geometry
+
+    tip = max(c[2] + h[2] for _n, c, h, side in gripper_geometry().boxes if side)
+
+    def T(z, turn=False):
+        M = np.eye(4)
+        M[:3, :3] = np.diag([1.0, -1.0, -1.0])  # facing back along -z
+        if turn:
+            M[:3, :3] = M[:3, :3] @ np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]])
+        M[2, 3] = z
+        return M
+
+    I, w = np.eye(4)[None], np.array([0.04])
+    hit = [grippers_overlap(I, w, T(z)[None], w)[0] for z in (2 * tip - 0.01, 2 * tip + 0.01)]
+    assert hit == [True, False]
+    assert not grippers_overlap(I, w, T(2 * tip - 0.01, turn=True)[None], w)[0]
+    assert grippers_overlap(I, w, T(2 * tip + 0.002)[None], w, margin=0.003)[0]
