@@ -69,9 +69,19 @@ def track_line(
     n = max(1, int(np.ceil(d / step)))
     W = [np.asarray(q0, float).copy()]
 
+    from scipy.spatial.transform import Rotation, Slerp
+
+    slerp = Slerp([0, 1], Rotation.from_matrix(np.stack([T0[:3, :3], T1[:3, :3]])))
+
+    def pose(s):
+        T = np.eye(4)
+        T[:3, :3] = slerp(s).as_matrix()
+        T[:3, 3] = T0[:3, 3] + s * (T1[:3, 3] - T0[:3, 3])
+        return T
+
     def reach(q, s):
         qpos[ix.qpos] = q
-        T = line_pose(T0, T1, s)
+        T = pose(s)
         q_new, perr, rerr, _ = refiner.refine(qpos, T, iters=30)
         if perr > POS_TOL or rerr > ROT_TOL:  # slow convergence (near a limit): more steps
             qpos[ix.qpos] = q_new
