@@ -126,8 +126,9 @@ def run_task(task: str, config: str, seed: int, pairs: int | None = None) -> dic
     except Exception as e:  # noqa: BLE001 (recorded with its reason; the sweep goes on)
         row = failed_run(task, config, seed, f"crash: {type(e).__name__}: {e}", tier)
     row.update(
-        task=Path(task).stem, task_path=str(task), tier=tier, wall_s=time.perf_counter() - t0
-    )
+        task=Path(task).stem, task_path=str(task), tier=tier, wall_s=time.perf_counter() - t0,
+        commit=_commit(),
+    )  # fmt: skip
     return row
 
 
@@ -310,6 +311,31 @@ COLUMNS = (
 )
 
 
+PAIRED = (("traj_delta_rad", "Traj Δ [rad]"), ("dur_s", "Dur [s]"))
+
+
+def paired(runs: list[dict], configs: list[str]) -> list[dict]:
+    """Each configuration against the first (the reference) on the (task, seed) runs both
+    planned: their means of PAIRED and the relative difference (a configuration that plans
+    few runs is compared where it did, not against the reference's harder ones)."""
+    if not configs:
+        return []
+    ref = configs[0]
+    by = {(r["config"], r["task_path"], r["seed"]): r for r in runs if r.get("planned")}
+    out = []
+    for c in configs[1:]:
+        keys = [(t, s) for (cc, t, s) in by if cc == c and (ref, t, s) in by]
+        row = {"config": c, "reference": ref, "runs": len(keys)}
+        for k, _ in PAIRED:
+            a = [by[(c, t, s)][k] for t, s in keys]
+            b = [by[(ref, t, s)][k] for t, s in keys]
+            ma = float(np.mean(a)) if a else float("nan")
+            mb = float(np.mean(b)) if b else float("nan")
+            row[k] = [mb, ma, (mb - ma) / ma * 100 if a and ma else float("nan")]
+        out.append(row)
+    return out
+
+
 def _cell(v, fmt) -> str:
     if isinstance(v, float) and not math.isfinite(v):
         return "–"
@@ -330,7 +356,12 @@ def markdown(doc: dict) -> str:
         "",
         f"`{doc['command']}` at commit {doc.get('commit') or '?'} on {doc['date']}, "
         f"{doc['machine']}; wall {doc['wall_s']:.0f} s "
-        f"for the {doc['new_runs']} runs of this invocation ({doc['workers']}).",
+        f"for the {doc['new_runs']} runs of this invocation ({doc['workers']})"
+        + (
+            f"; table rewritten from the journal on {doc['rewritten']}."
+            if doc.get("rewritten")
+            else "."
+        ),  # fmt: skip
         "",
         f"{len(doc['tasks'])} tasks ({doc['suite']}), seeds {doc['seeds']}, configurations "
         f"{', '.join(doc['configs'])}. One run: selection, motion for the chosen tuple only, "
@@ -348,6 +379,23 @@ def markdown(doc: dict) -> str:
         cells += [_ci(r["succ_pct"], r["succ_ci95"]), _ci(r["exec_pct"], r["exec_ci95"])]
         cells += [_cell(r[k], f) for k, _, f in COLUMNS]
         lines.append("| " + " | ".join(cells) + " |")
+    pr = doc.get("paired") or []
+    if pr:
+        ref = pr[0]["reference"]
+        lines += [
+            "",
+            f"Paired with `{ref}` on the (task, seed) runs both planned (mean `{ref}` / mean "
+            f"config; the difference relative to the config's: negative = `{ref}` lower):",
+            "",
+            "| config | runs both planned | " + " | ".join(n for _, n in PAIRED) + " |",
+            "|" + "---|" * (2 + len(PAIRED)),
+        ]
+        for r in pr:
+            cells = [r["config"], str(r["runs"])]
+            for k, _ in PAIRED:
+                b, a, d = r[k]
+                cells.append("–" if not r["runs"] else f"{b:.2f} / {a:.2f} ({d:+.0f} %)")
+            lines.append("| " + " | ".join(cells) + " |")
     failed = [r for r in doc["runs"] if r.get("failed")]
     lines += ["", f"Runs that crashed (recorded, not lost): {len(failed)}."]
     for r in failed[:20]:
@@ -420,8 +468,19 @@ def sweep(
         "new_runs": len(todo),
         "wall_s": time.time() - t0,
         "rows": rows_of(all_runs, configs),
+        "paired": paired(all_runs, list(configs)),
         "runs": all_runs,
     }
+    prev = out.with_name(out.name + ".json")
+    if not todo and prev.exists():  # the table rewritten from the journal: keep who ran it
+        try:
+            old = json.loads(prev.read_text())
+            if old.get("configs") == doc["configs"] and old.get("tasks") == doc["tasks"]:
+                keep = ("command", "commit", "date", "machine", "workers", "new_runs", "wall_s")
+                doc.update({k: old[k] for k in keep if k in old})
+                doc["rewritten"] = datetime.now(UTC).isoformat(timespec="seconds")
+        except (OSError, ValueError, KeyError):
+            pass
     write_results(out, doc, markdown(doc))
     print(f"[bench] wrote {out}.json and {out}.md ({len(all_runs)} runs)", flush=True)
     return doc

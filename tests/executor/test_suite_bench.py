@@ -154,3 +154,23 @@ def test_config_overrides_are_parsed_and_bad_ones_refused():
         parse_config("full:speed=2")
     with pytest.raises(ValueError, match="mode must be one of"):
         parse_config("fastest")
+
+
+def test_paired_compares_only_the_runs_both_configurations_planned():
+    from executor.suite_bench import markdown, paired
+
+    def run(c, t, d, planned=True):
+        return {"config": c, "task_path": t, "seed": 0, "planned": planned,
+                "traj_delta_rad": d, "dur_s": 1.0}  # fmt: skip
+
+    runs = [run("scene", "a", 4.0), run("scene", "b", 6.0), run("scene", "c", 9.0),
+            run("noebm", "a", 8.0), run("noebm", "b", 10.0, planned=False),
+            run("full", "z", 5.0)]  # fmt: skip
+    pr = paired(runs, ["scene", "noebm", "full"])
+    assert pr[0]["runs"] == 1 and pr[0]["traj_delta_rad"] == [4.0, 8.0, -50.0]
+    assert pr[1]["runs"] == 0 and math.isnan(pr[1]["traj_delta_rad"][0])
+    doc = {"command": "x", "date": "d", "machine": "m", "wall_s": 1.0, "new_runs": 0,
+           "workers": "w", "tasks": ["a"], "suite": "s", "seeds": [0], "configs": ["scene"],
+           "rows": [], "paired": pr, "runs": []}  # fmt: skip
+    md = markdown(doc)
+    assert "| noebm | 1 | 4.00 / 8.00 (-50 %)" in md and "| full | 0 | – |" in md
