@@ -331,18 +331,22 @@ class CellChecker:
         token = object()
         self._ctx_token = token
         arms = (arm,) if isinstance(arm, str) else tuple(arm)
-        adrs = [sc.arms[a].qpos for a in arms]
+        adrs = [_as_slice(sc.arms[a].qpos) for a in arms]
         adr = adrs[0]
         holder = 0 if held is None else (1 if held.arm == "left" else 2)
         lim = self._limit[holder]
         moves_object = held is not None and held.arm in arms
         if moves_object:
+            # the object's free joint set from the grasp site's pose and a second
+            # kinematics pass (three MuJoCo calls: cheaper than placing its geoms in numpy)
             site = sc.arms[held.arm].grasp_site
-            R_go = np.ascontiguousarray(held.T_grasp_object[:3, :3])
-            t_go = held.T_grasp_object[:3, 3].copy()
-            og, opos, oR = self._obj_geoms, self._obj_pos, self._obj_R
-            b = sc.object_body
-            ipos, iR = self.m.body_ipos[b].copy(), self._obj_iR
+            t_go = np.ascontiguousarray(held.T_grasp_object[:3, 3], dtype=float)
+            q_go = np.zeros(4)
+            mujoco.mju_mat2Quat(q_go, np.ascontiguousarray(held.T_grasp_object[:3, :3]).ravel())
+            q_site = np.zeros(4)
+            o = sc.object_qpos
+            obj_pos, obj_quat = d.qpos[o : o + 3], d.qpos[o + 3 : o + 7]
+            mat2quat, mulpose = mujoco.mju_mat2Quat, mujoco.mju_mulPose
         stats = self.stats
         kin, col = mujoco.mj_kinematics, mujoco.mj_collision
         # the table rule: the static arms' links once (a state with them through the table
@@ -356,8 +360,7 @@ class CellChecker:
             t_ids, t_thr, t_sub = T["ids"][sel], T["thresh"][sel], np.flatnonzero(sel)
             ends = self._table_ends
         qpos, site_xmat, site_xpos = d.qpos, d.site_xmat, d.site_xpos
-        geom_xpos, geom_xmat = d.geom_xpos, d.geom_xmat
-        body_xpos, body_xmat, body_xipos, body_ximat = d.xpos, d.xmat, d.xipos, d.ximat
+        geom_xpos = d.geom_xpos
 
         def free(q6, *more) -> bool:
             if self._ctx_token is not token:  # the checker was used otherwise: re-apply
@@ -376,14 +379,9 @@ class CellChecker:
                     stats["exact"] += 1
                     return False
             if moves_object:
-                Rs = site_xmat[site].reshape(3, 3)
-                R = Rs @ R_go
-                t = Rs @ t_go + site_xpos[site]
-                geom_xpos[og] = opos @ R.T + t
-                geom_xmat[og] = (R @ oR).reshape(-1, 9)
-                body_xpos[b], body_xmat[b] = t, R.ravel()
-                body_xipos[b] = R @ ipos + t
-                body_ximat[b] = (R @ iR).ravel()
+                mat2quat(q_site, site_xmat[site])
+                mulpose(obj_pos, obj_quat, site_xpos[site], q_site, t_go, q_go)
+                kin(m, d)
             col(m, d)
             stats["exact"] += 1
             n = d.ncon
@@ -442,6 +440,14 @@ def _inner_spheres(gtype: int, size: np.ndarray, step_frac: float = 1.5, r_min: 
         c = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
         return c, np.full(len(c), r)
     return np.zeros((0, 3)), np.zeros(0)
+
+
+def _as_slice(idx):
+    """A contiguous index array as a slice (faster to assign through), else as it is."""
+    idx = np.asarray(idx)
+    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx
 
 
 def _quat_mat(q) -> np.ndarray:
