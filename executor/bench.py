@@ -42,7 +42,7 @@ from twin.cell import ARMS, UR12E_VMAX, load_cell
 from twin.files import machine, write_results
 
 PLAN_CACHE = REPO / "runs" / "exec-bench" / "plans"
-STOLEN_LOW = 2.0  #: [ms/s] runs below this much stolen CPU are reported apart
+STOLEN_BINS = (3.5, 7.0, 14.0)  #: [ms/s] stolen-CPU bins the runs' missed periods are shown by
 HOG_CODE = (
     "import sys, time\n"
     "end = time.monotonic() + float(sys.argv[1])\n"
@@ -438,16 +438,21 @@ def _markdown(doc: dict, seconds: float, runs: int, tasks, hog: bool) -> str:
         )
         pr = [x for r in rows[3:] for x in r.get("per_run_missed_pct_stolen_ms_per_s", [])]
         pr = np.array([x for x in pr if np.all(np.isfinite(x))]).reshape(-1, 2)
-        lo, hi = pr[pr[:, 1] < STOLEN_LOW], pr[pr[:, 1] >= STOLEN_LOW]
         if len(pr):
             md += [
                 "",
-                f"Runs by stolen CPU: {len(lo)} runs with less than {STOLEN_LOW:.0f} ms/s stolen "
-                f"missed {_f(lo[:, 0].mean() if len(lo) else None, '.3f')} % of their periods "
-                f"on average, {len(hi)} runs with more missed "
-                f"{_f(hi[:, 0].mean() if len(hi) else None, '.3f')} % "
-                "(`per_run_missed_pct_stolen_ms_per_s` in the JSON rows).",
+                "Missed periods by the CPU time the hypervisor stole during the run "
+                "(`per_run_missed_pct_stolen_ms_per_s` in the JSON rows):",
+                "",
+                "| stolen CPU during the run | runs | missed periods (mean) |",
+                "|---|---|---|",
             ]
+            edges = (0.0, *STOLEN_BINS, float("inf"))
+            for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+                sel = pr[(pr[:, 1] >= lo) & (pr[:, 1] < hi), 0]
+                span = f">= {lo:.1f} ms/s" if hi == float("inf") else f"{lo:.1f}-{hi:.1f} ms/s"
+                mean = _f(float(sel.mean()) if len(sel) else None, ".3f")
+                md.append(f"| {span} | {len(sel)} | {mean} % |")
         md += [
             "",
             f"The machine's floor, a process that only waits for 2 ms deadlines ({seconds:.0f} s, "
