@@ -51,6 +51,9 @@ class GraspLabels:
     width_contact: np.ndarray  #: [m] opening when both pads touch
     contact_area: np.ndarray  #: min over pads of the pad-face fraction within 3 mm
     cos_cone: np.ndarray  #: min over pads of cos(contact normal, closing axis)
+    #: [m] where the middle between the two contacts lies along the closing axis: closing
+    #: pushes the object by this much (the grasp moved by it along x closes without a push)
+    centre_offset: np.ndarray
 
 
 def _pad_lines(cfg: LabelConfig) -> np.ndarray:
@@ -207,6 +210,7 @@ class GraspLabeler:
             "width_contact": np.maximum(w_contact, 0.0),
             "contact_area": ca,
             "cos_cone": cos_cone,
+            "centre_offset": (x_r + x_l) / 2,
         }
 
     # -- exact collision (MuJoCo) --------------------------------------------------------

@@ -142,6 +142,12 @@ class SceneSelection:
         P = per.P_object[np.random.default_rng(0).permutation(len(per.P_object))[:512]]
         self.P_obj = torch.as_tensor(P, dtype=torch.float32)
         self.clearance: dict[str, np.ndarray] = {}  #: use -> screen clearance per proposal
+        # the grasp labels' pad test on 3 x 3 lines per pad (not 5 x 9), for centring the
+        # proposals between the pads (0.02 s per 384 grasps)
+        from planner.grasp.labels import REASONS, GraspLabeler, LabelConfig
+
+        self.centre_labeler = GraspLabeler(selector.labeler.obj, LabelConfig(n_y=3, n_z=3))
+        self._no_contact = [REASONS.index(r) for r in ("miss", "too_wide")]
         self.sdf = build_screen_sdf(per.P_scene, lo, hi, voxel=0.02)
         # exact distances to the primitive fixtures for the closed fingers (mm matter there)
         task = self.ctx.scene.task
@@ -254,6 +260,18 @@ class SceneSelection:
             stats = {"resampled": sum(p.resampled for p in pops),
                      "degenerate": sum(p.degenerate for p in pops)}  # fmt: skip
         return x, stats
+
+    def centre(self, G: np.ndarray) -> tuple[np.ndarray, int]:
+        """Grasps G (n, 4, 4, object frame) moved along their closing axis so the object's
+        middle between the pads is at the grasp centre: a parallel gripper closing off
+        centre pushes the object across its support by the offset (and turns it), so the
+        place lands that far off (20-30 mm on suite tasks). -> (grasps, how many moved by
+        more than 1 mm)."""
+        res = self.centre_labeler._lines(G)
+        off = np.where(np.isin(res["reason"], self._no_contact), 0.0, res["centre_offset"])
+        G = G.copy()
+        G[:, :3, 3] += off[:, None] * G[:, :3, 0]
+        return G, int((np.abs(off) > 0.001).sum())
 
     def raise_fingers(self, G: np.ndarray, use: str, rounds: int = 2) -> tuple[np.ndarray, int]:
         """Grasps G (n, 4, 4, object frame) whose closed fingers reach into the support
@@ -482,7 +500,9 @@ class SceneSelection:
             G64 = _np64(G)
             Pn = sc.proposals
             for u, rows in (("pick", slice(0, Pn)), ("place", slice(Pn, 2 * Pn))):
+                G64[rows], n_c = self.centre(G64[rows])
                 G64[rows], n_up = self.raise_fingers(G64[rows], u)
+                counts[f"{u}_centred"] += n_c
                 counts[f"{u}_raised"] += n_up
             G = torch.as_tensor(G64, dtype=G.dtype)
             t1 = self.clock()

@@ -387,3 +387,23 @@ def test_grippers_closed_on_the_object_overlap_by_their_boxes_not_their_arms():
     assert hit == [True, False]
     assert not grippers_overlap(I, w, T(2 * tip - 0.01, turn=True)[None], w)[0]
     assert grippers_overlap(I, w, T(2 * tip + 0.002)[None], w, margin=0.003)[0]
+
+
+def test_an_off_centre_grasp_is_moved_along_its_closing_axis_onto_the_object(cup):
+    """Closing off centre pushes the object by the offset; the proposal is centred first."""
+    ss = SceneSelection(cup)
+    T0 = cup.ctx.scene.task.T_world_object_init
+    p = T0[:3, 3]
+    from twin.gripper import gripper_geometry
+
+    g = _down([p[0], p[1], p[2] + gripper_geometry().pad_center_z])  # pads at the middle
+    G = np.linalg.inv(T0) @ np.stack([g, g])
+    G[1, :3, 3] += 0.015 * G[1, :3, 0]  # 15 mm off along the closing axis
+    lab = cup.labeler._lines(G)
+    off0 = lab["centre_offset"]
+    assert abs(off0[1] - off0[0]) == pytest.approx(0.015, abs=0.002)
+    Gc, n = ss.centre(G)
+    assert n >= 1
+    off = cup.labeler._lines(Gc)["centre_offset"]
+    assert np.abs(off).max() < 0.002
+    np.testing.assert_allclose(Gc[:, :3, :3], G[:, :3, :3])  # moved, not turned
