@@ -172,6 +172,18 @@ Run = tuple[str, str, int]  # (task path, config, seed)
 
 def _init_worker() -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
+    import threading
+
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
+
+
+def _exit_with_parent(parent: int, period_s: float = 1.0) -> None:
+    """A worker whose sweep died (killed by a signal it could not handle) exits too,
+    instead of idling on as an orphan holding a model in memory."""
+    while True:
+        time.sleep(period_s)
+        if os.getppid() != parent:
+            os._exit(1)
 
 
 def _pool(workers: int) -> ProcessPoolExecutor:

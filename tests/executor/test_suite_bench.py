@@ -174,3 +174,30 @@ def test_paired_compares_only_the_runs_both_configurations_planned():
            "rows": [], "paired": pr, "runs": []}  # fmt: skip
     md = markdown(doc)
     assert "| noebm | 1 | 4.00 / 8.00 (-50 %)" in md and "| full | 0 | – |" in md
+
+
+def test_workers_exit_when_the_sweep_is_killed(tmp_path):
+    """SIGKILL of the sweep process alone (not its group): its worker processes exit too."""
+    out = tmp_path / "bench"
+    cmd = [sys.executable, "-m", "executor.suite_bench", *ARGS, "--out", str(out)]
+    p = subprocess.Popen(cmd + ["--workers", "1"], cwd=ROOT, start_new_session=True,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    children_file = Path(f"/proc/{p.pid}/task/{p.pid}/children")
+    kids: list[int] = []
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not kids:
+        kids = [int(x) for x in children_file.read_text().split()]
+        time.sleep(0.2)
+    assert kids, "the sweep started no worker"
+    time.sleep(2.0)  # the worker is up (its initializer has run)
+    p.kill()
+    p.wait()
+    deadline = time.monotonic() + 15
+    alive = kids
+    while time.monotonic() < deadline and alive:
+        alive = [k for k in kids if Path(f"/proc/{k}").exists()
+                 and "Z" not in Path(f"/proc/{k}/stat").read_text().split()[2]]  # fmt: skip
+        time.sleep(0.2)
+    for k in alive:  # leave nothing behind either way
+        os.kill(k, signal.SIGKILL)
+    assert not alive, f"workers {alive} outlived the sweep"
