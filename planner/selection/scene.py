@@ -148,6 +148,10 @@ class SceneSelection:
 
         self.centre_labeler = GraspLabeler(selector.labeler.obj, LabelConfig(n_y=3, n_z=3))
         self._no_contact = [REASONS.index(r) for r in ("miss", "too_wide")]
+        # the method's fatal label reasons, and a pad contact under the labels' min_ca (10 %
+        # of a pad face): centred and raised proposals can end on a sliver of the object,
+        # which the twin's physics drops (t_brick: a 2 % pick contact lost the brick)
+        self.fatal = [*selector.fatal, REASONS.index("contact_area")]
         self.sdf = build_screen_sdf(per.P_scene, lo, hi, voxel=0.02)
         # exact distances to the primitive fixtures for the closed fingers (mm matter there)
         task = self.ctx.scene.task
@@ -536,7 +540,7 @@ class SceneSelection:
                 if len(c):
                     lab = s.labeler.label(G64[c])
                     tilt = np.degrees(np.arccos(np.clip(lab.cos_cone, -1.0, 1.0)))
-                    g = ~np.isin(lab.reason, s.fatal) & (tilt <= cfg.max_pad_tilt_deg)
+                    g = ~np.isin(lab.reason, self.fatal) & (tilt <= cfg.max_pad_tilt_deg)
                     counts[f"{u}_grasp"] += int((~g).sum())
                     good[c[g]] = True
             t3 = self.clock()
