@@ -408,6 +408,15 @@ def markdown(doc: dict) -> str:
                 b, a, d = r[k]
                 cells.append("–" if not r["runs"] else f"{b:.2f} / {a:.2f} ({d:+.0f} %)")
             lines.append("| " + " | ".join(cells) + " |")
+    made = collections.Counter(
+        (r.get("commit") or "?", r["config"]) for r in doc["runs"]
+    )  # fmt: skip
+    if made:
+        by_commit: dict = {}
+        for (c, cfg), n in made.items():
+            by_commit.setdefault(c, []).append(f"{cfg} {n}")
+        lines += ["", "Runs made at commit: " + "; ".join(
+            f"{c} ({', '.join(v)})" for c, v in by_commit.items()) + "."]  # fmt: skip
     failed = [r for r in doc["runs"] if r.get("failed")]
     lines += ["", f"Runs that crashed (recorded, not lost): {len(failed)}."]
     for r in failed[:20]:
