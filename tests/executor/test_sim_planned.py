@@ -1,9 +1,10 @@
 """The whole system as a user runs it, on a task file outside mjcf/tasks/ (a plain copy of
 bridge_brick in a temporary folder; t_brick's seed-0 tuple currently aborts in the twin's
-physics at the handover, tracking error 0.051 rad, see the issue notes): `python -m executor sim <path> --lockstep` plans with the
-learned models (selection + motion), starts the twin process, executes over Zenoh on
-loopback and writes the run folder; then `python -m executor run` executes the same plan on
-a twin served from the same file. A plan whose task file changed since is refused."""
+physics at the handover, tracking error 0.051 rad, see the issue notes):
+`python -m executor sim <path> --lockstep` plans with the learned models (selection +
+motion), starts the twin process, executes over Zenoh on loopback and writes the run folder;
+then `python -m executor run` executes the same plan on a twin served from the same file. A
+plan whose task file changed since is refused."""
 
 import json
 import shutil
