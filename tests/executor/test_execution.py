@@ -302,7 +302,13 @@ def test_sim_ctrl_c_stops_the_twin_and_keeps_the_recording(cup_plan_path, tmp_pa
         "--stale-ms",
         "500",
     ]
-    ex = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # the child starts with Ctrl-C at its default, as from a shell (SIG_IGN left in this
+    # process by earlier code would be inherited and mask what the test checks)
+    print("SIGINT disposition in the test process:", signal.getsignal(signal.SIGINT))
+    ex = subprocess.Popen(
+        cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )  # fmt: skip
     watchdog = threading.Timer(150, ex.kill)
     watchdog.start()
     try:
