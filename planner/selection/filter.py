@@ -134,8 +134,7 @@ class TupleFilter:
         q = sol.q[i, ok[np.argmin(wrapped_l1(sol.q[i, ok], q_ref))]]
         if np.abs(wrapped_l1(q, q_ref)) > BRANCH_NEAR:  # another branch: the move would fail
             return None
-        self.checker.set_state({**state, arm: q}, **ctx)
-        return None if self.checker.collides() else q
+        return q if self._free(arm, q, state, ctx) else None
 
     def _free(self, arm, q, state, ctx) -> bool:
         self.checker.set_state({**state, arm: q}, **ctx)
@@ -256,8 +255,7 @@ class TupleFilter:
         out = []
         order = ok[np.argsort([l1(sol.q[j, b], q_ref) for b in ok], kind="stable")]
         for k in order[:tries]:
-            self.checker.set_state({**state, arm: sol.q[j, k]}, **ctx)
-            if not self.checker.collides():
+            if self._free(arm, sol.q[j, k], state, ctx):
                 out.append(sol.q[j, k])
                 if len(out) == n:
                     break

@@ -155,8 +155,9 @@ class SceneSelection:
         self.sdf = build_screen_sdf(per.P_scene, lo, hi, voxel=0.02)
         # exact distances to the primitive fixtures for the closed fingers (mm matter there)
         task = self.ctx.scene.task
-        self.prim = {u: PrimitiveSDF(self.ctx.scene, near=T[:3, 3]) for u, T in
-                     zip(USES, (task.T_world_object_init, task.T_world_object_target))}  # fmt: skip
+        #: use -> the object's pose there (the task's, float64; the context holds float32)
+        self.T_obj = dict(zip(USES, (task.T_world_object_init, task.T_world_object_target)))
+        self.prim = {u: PrimitiveSDF(self.ctx.scene, near=T[:3, 3]) for u, T in self.T_obj.items()}
         # surface points of the fingers: fine for the screen, coarse for steering proposals
         self.fingers = {}
         for name, sp in (("fine", FINGER_SPACING), ("coarse", 1.5 * FINGER_SPACING)):
@@ -177,8 +178,7 @@ class SceneSelection:
         steering out of the table steers into the object), plus the closed fingers' depth in
         a primitive fixture (finger_clearance; not differentiated)."""
         S = self.ctx.spheres
-        T_obj = self.ctx.T_init if use == "pick" else self.ctx.T_target
-        T = T_obj @ G
+        T = (self.ctx.T_init if use == "pick" else self.ctx.T_target) @ G
         back = T.clone()
         back[:, :3, 3] = T[:, :3, 3] - self.s.motion.pregrasp_offset * T[:, :3, 2]
         e = object_penetration(self.ctx, G, self.params) + self.fit_energy(G)
@@ -284,8 +284,7 @@ class SceneSelection:
         on the object (else left as they are: the screen rejects them). -> (grasps, how many
         were moved)."""
         G = G.copy()
-        T_obj = (self.ctx.T_init if use == "pick" else self.ctx.T_target).double().numpy()
-        up = T_obj[:3, :3].T @ np.array([0.0, 0.0, 1.0])  # world up in the object frame
+        up = self.T_obj[use][:3, :3].T @ np.array([0.0, 0.0, 1.0])  # world up, object frame
         moved = np.zeros(len(G), bool)
         for _ in range(rounds):
             Gt = torch.as_tensor(G, dtype=torch.float32)
@@ -326,8 +325,7 @@ class SceneSelection:
         pp = pre_poses({"pk": T, "ho": T, "rg": T, "pl": T}, self.s.motion)
         T_pre = pp["prepick"] if use == "pick" else pp["preplace"]
         clr = np.minimum(self.sdf_clearance(T), self.sdf_clearance(T_pre))
-        T_obj = (self.ctx.T_init if use == "pick" else self.ctx.T_target).double().numpy()
-        G = np.linalg.inv(T_obj) @ T
+        G = np.linalg.inv(self.T_obj[use]) @ T
         fclr = self.finger_clearance(torch.as_tensor(G, dtype=torch.float32), use).numpy()
         fingers = fclr < -FINGER_TOL
         counts[f"{use}_fingers"] += int(fingers.sum())
@@ -511,13 +509,11 @@ class SceneSelection:
             G = torch.as_tensor(G64, dtype=G.dtype)
             t1 = self.clock()
             timing["propose_s"] += t1 - t0
-            Tus = dict(zip(USES, (ctx.scene.task.T_world_object_init,
-                                  ctx.scene.task.T_world_object_target)))  # fmt: skip
             rows = {u: np.arange(Pn) + (0 if u == "pick" else Pn) for u in USES}
             passed = {}
             for u in USES:
                 counts[f"{u}_proposed"] += Pn
-                passed[u] = self.screen(u, Tus[u] @ G64[rows[u]], arms_for[u], sc, counts)
+                passed[u] = self.screen(u, self.T_obj[u] @ G64[rows[u]], arms_for[u], sc, counts)
             t2 = self.clock()
             timing["screen_s"] += t2 - t1
             # grasp quality of the screened candidates only: discriminator (one call), then
@@ -546,7 +542,7 @@ class SceneSelection:
             t3 = self.clock()
             timing["quality_s"] += t3 - t2
             for u in USES:
-                T = Tus[u] @ G64[rows[u]]
+                T = self.T_obj[u] @ G64[rows[u]]
                 for arm, idx in passed[u].items():
                     idx = idx[good[rows[u][idx]]]
                     self.check_grasps(u, arm, T, idx, conf[rows[u]], G64[rows[u]],
