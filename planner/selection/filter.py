@@ -36,7 +36,13 @@ import numpy as np
 from planner.kinematics import AnalyticIK
 from planner.motion.collision import CellChecker, Held
 from planner.motion.keyconfig import wrapped_l1
-from planner.motion.sequence import MotionConfig, held_width, pre_poses, release_widths
+from planner.motion.sequence import (
+    MotionConfig,
+    held_width,
+    pre_poses,
+    pregrasp_width,
+    release_widths,
+)
 from twin.gripper import gripper_geometry
 from twin.scene import Scene
 
@@ -102,7 +108,8 @@ class TupleFilter:
         self.ik = AnalyticIK(scene.cell.T_flange_grasp)
         self.H, self.R = scene.cell.holding_arm, scene.cell.receiving_arm
         self.home = {a: scene.cell.home(a) for a in (self.H, self.R)}
-        self.stroke = gripper_geometry().stroke
+        #: the motion's full opening (open grippers, the caps of every opening it uses)
+        self.stroke = self.motion.open_width or gripper_geometry().stroke
         self.clearance = self.motion.pregrasp_clearance
         self.T0 = scene.task.T_world_object_init
         self.T1 = scene.task.T_world_object_target
@@ -161,7 +168,7 @@ class TupleFilter:
         home = self.home
         G = np.linalg.inv(T_pk) @ self.T0
         w = held_width(G, self.P)
-        pre = min(self.stroke, w + self.clearance)
+        pre = pregrasp_width(w, self.motion, self.stroke)
         state = {other: home[other]}
         ctx = {"width": {arm: pre, other: self.stroke}, "T_world_object": self.T0}
         s = sol["pk"]
@@ -197,7 +204,7 @@ class TupleFilter:
         home = self.home
         G = np.linalg.inv(T_pl) @ self.T1
         w = held_width(G, self.P)
-        pre = min(self.stroke, w + self.clearance)
+        pre = pregrasp_width(w, self.motion, self.stroke)
         state = {other: home[other]}
         ctx = {"width": {arm: pre, other: self.stroke}, "T_world_object": self.T1}
         s = sol["pl"]
@@ -278,7 +285,7 @@ class TupleFilter:
         home = self.home
         held = Held(H, G_pk)
         w_pk, w_pl = pick.width, place.width
-        pre_R = min(self.stroke, w_pl + self.clearance)
+        pre_R = pregrasp_width(w_pl, self.motion, self.stroke)
         ctx_ho = {"width": {H: w_pk, R: self.stroke}, "held": held}
         if not ho_sol.ok[j].any():
             return None, "ho_ik"
@@ -357,7 +364,8 @@ class TupleFilter:
             return None, "ho_collision"
         if not rg_sol.ok[j].any():
             return None, "rg_ik"
-        ctx_rg = {"width": {H: w_pk, R: min(self.stroke, w_pl + self.clearance)}, "held": held}
+        ctx_rg = {"width": {H: w_pk, R: pregrasp_width(w_pl, self.motion, self.stroke)},
+                  "held": held}  # fmt: skip
         best = None
         for q_ho in br_ho:
             for q_pl in place.branches[:2]:
