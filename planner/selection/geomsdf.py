@@ -92,15 +92,16 @@ class PrimitiveSDF:
         return best.reshape(lead)
 
 
-def finger_points(spacing: float = 0.005) -> tuple[np.ndarray, np.ndarray]:
+def finger_points(spacing: float = 0.005, palm: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Points (K, 3) on the surfaces of the gripper's finger and pad collision boxes (grasp
-    frame, pads touching at x = 0) and their side (K,): -1 left finger, +1 right; the
-    fingers at an opening w are the points with x += side * w / 2."""
+    frame, pads touching at x = 0) and their side (K,): -1 left finger, +1 right, 0 the palm
+    (palm=True adds its boxes); the fingers at an opening w are the points with
+    x += side * w / 2."""
     from twin.gripper import gripper_geometry
 
     pts, side = [], []
     for _name, c, h, sd in gripper_geometry().boxes:
-        if sd == 0:
+        if sd == 0 and not palm:
             continue
         c, h = np.asarray(c, float), np.asarray(h, float)
         n = np.maximum(2, np.ceil(2 * h / spacing).astype(int) + 1)

@@ -61,6 +61,16 @@ class SceneConfig:
     #: more of its screened grasps scored and checked exactly in the next (measured on two
     #: suite tasks whose places were blocked but for 1 in 300 grasps: x4 found them)
     starved_boost: int = 4
+    #: and this many times more proposals (1: as many). Off: on the 7 suite tasks without a
+    #: feasible tuple, 2 found none more and tripled the selection time (a cubby's picks:
+    #: 6 of 23 000 prior samples pass the exact checks)
+    starved_proposals: int = 1
+    #: a starved use's proposals that do not clear the scene are tried at this many angles
+    #: about their closing axis (SceneSelection.roll; 1: off). Off: under a cubby it turns
+    #: 0 exact-feasible picks of 1536 into 44, but those are grasps the labels reject (the
+    #: pads on a sliver of the cup); with 12 no suite task more was feasible, and turning
+    #: every proposal lost 4 of 35 executions (other tuples on easy tasks)
+    rolls: int = 1
     #: cell: only the cell config's (holding, receiving) roles; prefer: both assignments
     #: scored, the cell's get `role_bonus` in the ranking; any: both scored alike
     roles: str = "prefer"
@@ -91,9 +101,11 @@ class SceneConfig:
         if self.roles not in ROLE_POLICIES:
             raise ValueError(f"roles must be one of {', '.join(ROLE_POLICIES)}, got '{self.roles}'")
         if min(self.proposals, self.keep, self.handovers, self.max_batches,
-               self.feasible_batches) < 1:  # fmt: skip
+               self.feasible_batches, self.starved_boost, self.starved_proposals,
+               self.rolls) < 1:  # fmt: skip
             raise ValueError(
-                "proposals, keep, handovers, max_batches and feasible_batches must be >= 1"
+                "proposals, keep, handovers, max_batches, feasible_batches, the starved boosts "
+                "and rolls must be >= 1"
             )
         if not 0.0 <= self.w_conf <= 1.0 or self.starved_boost < 1:
             raise ValueError("0 <= w_conf <= 1 and starved_boost >= 1 are required")

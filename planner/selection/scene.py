@@ -62,6 +62,8 @@ LINK_RADIUS = 0.045
 SCREEN_MARGIN = 0.01
 #: [m] surface-point spacing on the finger boxes for the closed-finger screen
 FINGER_SPACING = 0.008
+#: [m] point spacing on the whole gripper's boxes for the exact open-gripper screen
+GRIPPER_SPACING = 0.01
 #: [m] closed fingers deeper than this in a primitive fixture are rejected before pairing
 #: (the exact check allows 0.5 mm); those within FINGER_MARGIN of one are checked last
 FINGER_TOL = 0.001
@@ -164,6 +166,11 @@ class SceneSelection:
             fp, side = finger_points(sp)
             self.fingers[name] = (torch.as_tensor(fp, dtype=torch.float32),
                                   torch.as_tensor(side, dtype=torch.float32))  # fmt: skip
+        self.gripper_pts = {}
+        for name, sp in (("fine", GRIPPER_SPACING), ("coarse", 1.5 * GRIPPER_SPACING)):
+            gp, gside = finger_points(sp, palm=True)
+            self.gripper_pts[name] = (torch.as_tensor(gp, dtype=torch.float32),
+                                      torch.as_tensor(gside, dtype=torch.float32))  # fmt: skip
         # the closed fingers are checked where they close: at the pick, and at the place
         # pose `place_clearance` above the target, where motion releases
         self.T_close = {"pick": self.ctx.T_init.clone(), "place": self.ctx.T_target.clone()}
@@ -184,6 +191,7 @@ class SceneSelection:
         e = object_penetration(self.ctx, G, self.params) + self.fit_energy(G)
         fc = self.finger_clearance(G, use, points="coarse")
         e = e + (torch.relu(FINGER_MARGIN - fc) / 0.01).pow(2)
+
         for P in (T, back):
             d = self.sdf(sphere_centres(P, S)) - S[:, 3]
             e = e + (torch.relu(SCREEN_MARGIN - d) / 0.01).pow(2).sum(-1)
@@ -210,14 +218,18 @@ class SceneSelection:
         bad = ~hit | (2 * span > gripper_geometry().stroke - 0.005)
         return 4.0 * bad.to(G.dtype)
 
-    def finger_clearance(self, G: torch.Tensor, use: str, points: str = "fine") -> torch.Tensor:
+    def finger_clearance(
+        self, G: torch.Tensor, use: str, points: str = "fine", w: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """Least distance [m] (n,) of the fingers, closed on the object, to the primitive
         fixtures (negative: inside one) for object-frame grasps G (n, 4, 4) where they
         close (`T_close[use]`): a fingertip under a plate's edge at the pick, or into the
-        target's support at the place, reads below zero."""
+        target's support at the place, reads below zero. w: the closed widths (n,) when
+        known (else from the object cloud)."""
         G = G.detach().to(torch.float32)
-        span, _ = self._span(G)
-        w = (2 * span).clamp(max=gripper_geometry().stroke)
+        if w is None:
+            span, _ = self._span(G)
+            w = (2 * span).clamp(max=gripper_geometry().stroke)
         fp, side = self.fingers[points]
         pts = fp[None].repeat(len(G), 1, 1)
         pts[..., 0] += side[None] * w[:, None] / 2
@@ -225,14 +237,40 @@ class SceneSelection:
         pw = pts @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
         return self.prim[use](pw).amin(-1)
 
-    def propose(self, sc: SceneConfig, seed: int) -> tuple[torch.Tensor, dict]:
-        """(2P, 9) grasp vectors: rows 0..P-1 steered as picks, P..2P-1 as places."""
+    def gripper_clearance(
+        self, G: torch.Tensor, use: str, T_pre, points: str = "fine"
+    ) -> torch.Tensor:
+        """Least distance [m] (n,) of the whole gripper (palm, and fingers open at the
+        pre-grasp width) to the primitive fixtures, at the grasp pose of object-frame grasps
+        G (n, 4, 4) and at their pre-poses T_pre (n, 4, 4, world): the exact check's open-
+        gripper state. The 2 cm voxel grid reads a 2 cm table leg or a 12 mm wall as a
+        blur, and the palms that hit one took every exact check of a cubby pick."""
+        G = G.detach().to(torch.float32)
+        span, _ = self._span(G)
+        c = self.s.motion
+        w = (2 * span + c.pregrasp_clearance).clamp(max=self.s.filter.stroke)
+        gp, side = self.gripper_pts[points]
+        pts = gp[None].repeat(len(G), 1, 1)
+        pts[..., 0] += side[None] * w[:, None] / 2
+        T = torch.as_tensor(self.T_obj[use], dtype=torch.float32) @ G
+        out = []
+        for P in (T, torch.as_tensor(T_pre, dtype=torch.float32)):
+            pw = pts @ P[:, :3, :3].transpose(1, 2) + P[:, None, :3, 3]
+            out.append(self.prim[use](pw).amin(-1))
+        return torch.minimum(*out)
+
+    def propose(self, sc: SceneConfig, seed: int, sizes=None) -> tuple[torch.Tensor, dict]:
+        """(P + Q, 9) grasp vectors: rows 0..P-1 steered as picks, P..P+Q-1 as places;
+        sizes (P, Q), both sc.proposals by default."""
         prior, feats = self.s.prior, self.s.sampler.feats
         sch = prior.scheduler
-        P = sc.proposals
+        sizes = tuple(sizes or (sc.proposals, sc.proposals))
+        off = (0, sizes[0], sizes[0] + sizes[1])
+        span = [slice(off[u], off[u + 1]) for u in range(2)]
         gen = torch.Generator().manual_seed(int(seed))
-        x = torch.randn(2 * P, prior.dim, generator=gen)
-        pops = [Particles(P, sc.resample, gen) for _ in USES] if sc.resample is not None else None
+        x = torch.randn(off[2], prior.dim, generator=gen)
+        pops = ([Particles(n, sc.resample, gen) for n in sizes]
+                if sc.resample is not None else None)  # fmt: skip
         stats = {"resampled": 0, "degenerate": 0}
         with torch.no_grad():
             for t in sch.timesteps:
@@ -245,7 +283,7 @@ class SceneSelection:
                     with torch.set_grad_enabled(sc.guide_step > 0):
                         x0.requires_grad_(sc.guide_step > 0)
                         G = prior.to_pose(x0, feats)
-                        E = torch.cat([self.screen_energy(G[u * P : (u + 1) * P], USES[u])
+                        E = torch.cat([self.screen_energy(G[span[u]], USES[u])
                                        for u in range(2)])  # fmt: skip
                         g = torch.autograd.grad(E.sum(), [x0])[0] if sc.guide_step > 0 else None
                     if sc.guide_step > 0:
@@ -254,10 +292,10 @@ class SceneSelection:
                         mu = mu - g * torch.clamp(0.1 / n.clamp_min(1e-12), max=1.0)
                     if pops is not None and t <= start:
                         for u, pop in enumerate(pops):
-                            idx = pop.step(E[u * P : (u + 1) * P])
+                            idx = pop.step(E[span[u]])
                             if idx is not None:
-                                mu[u * P : (u + 1) * P] = mu[u * P : (u + 1) * P][idx]
-                z = torch.randn(2 * P, prior.dim, generator=gen) if t > 1 else torch.zeros_like(x)
+                                mu[span[u]] = mu[span[u]][idx]
+                z = torch.randn(off[2], prior.dim, generator=gen) if t > 1 else torch.zeros_like(x)
                 x = mu + sig * sc.noise_scale * z
             x = prior.refine_x(x, feats, sc.refine_steps)
         if pops is not None:
@@ -300,6 +338,49 @@ class SceneSelection:
             G[idx] = Gn[ok]
             moved[idx] = True
         return G, int(moved.sum())
+
+    def quick_clearance(self, G: np.ndarray, use: str, w=None) -> np.ndarray:
+        """Cheap clearance [m] (n,) of object-frame grasps G (n, 4, 4) as `use`: the gripper
+        and wrist spheres in the voxel SDF at the grasp and its pre-pose, and the closed
+        fingers (coarse points, closed to widths w (n,) when given) in the primitive
+        fixtures."""
+        T = self.T_obj[use] @ G
+        pp = pre_poses({"pk": T, "ho": T, "rg": T, "pl": T}, self.s.motion)
+        T_pre = pp["prepick"] if use == "pick" else pp["preplace"]
+        fc = self.finger_clearance(torch.as_tensor(G), use, points="coarse", w=w).numpy()
+        return np.minimum(np.minimum(self.sdf_clearance(T), self.sdf_clearance(T_pre)), fc)
+
+    def roll(self, G: np.ndarray, use: str, sc: SceneConfig) -> tuple[np.ndarray, int]:
+        """Grasps G (n, 4, 4, object frame) that do not clear the scene (quick_clearance
+        under sc.screen_clearance) turned about their closing axis through the pads' centre
+        to the clearest of sc.rolls angles: the pads keep their contacts on the object, the
+        approach (and so the palm, the wrist and the arm) swings round. Under a cubby's
+        ceiling between its legs, 43 of 1536 proposed picks cleared the open gripper as
+        proposed and 182 at one of 12 angles (exactly feasible for an arm: 0 -> 44).
+        -> (grasps, how many were turned)."""
+        if sc.rolls <= 1 or not len(G):
+            return G, 0
+        span, _ = self._span(torch.as_tensor(G, dtype=torch.float32))
+        w = (2 * span).clamp(max=gripper_geometry().stroke)
+        clr = self.quick_clearance(G, use, w)
+        low = np.flatnonzero(clr < sc.screen_clearance)
+        if not len(low):
+            return G, 0
+        K = sc.rolls
+        th = np.arange(1, K) * (2 * np.pi / K)
+        Tr = np.tile(np.eye(4), (K - 1, 1, 1))
+        Tr[:, :3, :3] = _rot_about(np.array([1.0, 0.0, 0.0]), th)
+        c = np.array([0.0, 0.0, gripper_geometry().pad_center_z])
+        Tr[:, :3, 3] = c - Tr[:, :3, :3] @ c
+        GR = G[low][:, None] @ Tr[None]  # (m, K - 1, 4, 4)
+        # the pads turn about the closing axis on the same contacts: the same widths
+        wr = w[torch.as_tensor(low)].repeat_interleave(K - 1)
+        cr = self.quick_clearance(GR.reshape(-1, 4, 4), use, wr).reshape(len(low), K - 1)
+        best = cr.argmax(1)
+        better = cr[np.arange(len(low)), best] > clr[low] + 1e-4
+        G = G.copy()
+        G[low[better]] = GR[np.flatnonzero(better), best[better]]
+        return G, int(better.sum())
 
     # --- 2. screen -----------------------------------------------------------------------
     def sdf_clearance(self, T: np.ndarray) -> np.ndarray:
@@ -348,16 +429,61 @@ class SceneSelection:
             out[arm] = idx[link_ok]
         return out
 
+    def unblocked(self, use: str, G: np.ndarray, idx: np.ndarray, n: int, counts) -> np.ndarray:
+        """The first n of candidates idx (into object-frame grasps G (P, 4, 4), clearest
+        first) whose open gripper clears the primitive fixtures at the grasp and the pre-pose
+        (gripper_clearance, 1 cm points), taken in chunks of n (at most 3): the voxel
+        screen passes palms through 2 cm table legs, and those took every exact check of a
+        cubby's picks. The rest count as `<use>_gripper`."""
+        out = []
+        for start in range(0, min(len(idx), 3 * n), n):
+            chunk = idx[start : start + n]
+            T = self.T_obj[use] @ G[chunk]
+            pp = pre_poses({"pk": T, "ho": T, "rg": T, "pl": T}, self.s.motion)
+            T_pre = pp["prepick"] if use == "pick" else pp["preplace"]
+            g = self.gripper_clearance(torch.as_tensor(G[chunk]), use, T_pre).numpy()
+            blocked = g < -FINGER_TOL
+            counts[f"{use}_gripper"] += int(blocked.sum())
+            self.clearance[use][chunk] = np.minimum(self.clearance[use][chunk], g)
+            out.extend(chunk[~blocked].tolist())
+            if len(out) >= n:
+                break
+        return np.asarray(out[:n], int)
+
     # --- 3. exact checks per grasp -------------------------------------------------------
-    def check_grasps(self, use, arm, T, idx, conf, G, pool: GraspPool, sc, counts, boost=1):
+    def compatible(self, G: np.ndarray, partners, limit: int = 64) -> np.ndarray:
+        """Whether each object-frame grasp G (n, 4, 4), closed on the object, clears at
+        least one of the other use's feasible grasps partners = (G (m, 4, 4), widths (m,))
+        (at most `limit` of them, the first): pairs whose grippers overlap fail at every
+        handover (grippers_overlap), whatever the arms do."""
+        Gq, wq = partners
+        Gq, wq = Gq[:limit], wq[:limit]
+        n, m = len(G), len(Gq)
+        if not n or not m:
+            return np.zeros(n, bool)
+        span, _ = self._span(torch.as_tensor(G, dtype=torch.float32))
+        w = np.minimum(2 * span.numpy(), self.s.filter.stroke)
+        hit = grippers_overlap(np.repeat(G, m, 0), np.repeat(w, m), np.tile(Gq, (n, 1, 1)),
+                               np.tile(wq, n), margin=GRIPPER_GAP)  # fmt: skip
+        return ~hit.reshape(n, m).all(1)
+
+    def check_grasps(self, use, arm, T, idx, conf, G, pool: GraspPool, sc, counts, boost=1,
+                     partners=None):  # fmt: skip
         """Exact pick/place checks of screened grasps idx for arm, until `keep` pass (at most
-        2 keep x boost checked); the passing ones join the pool."""
+        2 keep x boost checked); the passing ones join the pool. partners: the other use's
+        feasible grasps when every pair so far had overlapping grippers; the grasps that
+        clear one of them are checked first."""
         f = self.s.filter
         other = next(a for a in self.cell_roles if a != arm)
         # the clear ones (screen_clearance) first, by confidence; then the rest by clearance
         clr = self.clearance[use][idx]
         clear = clr >= sc.screen_clearance
-        idx = idx[np.lexsort((-np.where(clear, conf[idx], clr), ~clear))][: 2 * sc.keep * boost]
+        keys = [-np.where(clear, conf[idx], clr), ~clear]
+        if partners is not None and len(idx):
+            ok = self.compatible(G[idx], partners)
+            counts[f"{use}_compatible"] += int(ok.sum())
+            keys.append(~ok)
+        idx = idx[np.lexsort(keys)][: 2 * sc.keep * boost]
         if not len(idx):
             return
         sols = f.pick_ik(arm, T[idx]) if use == "pick" else f.place_ik(arm, T[idx])
@@ -481,6 +607,10 @@ class SceneSelection:
         lost.update(ho_screen=0)
         P_obj = ctx.perception.P_object
         batches, smc = 0, Counter()
+
+        def screened_out(u):  # proposals the screen rejected before any IK
+            return sum(counts[f"{u}_{k}"] for k in ("sdf", "fingers", "gripper"))
+
         for b in range(sc.max_batches):
             cf = sum(t["ok"] for t in tuples)
             spent, wall = self.budget_clock() - cpu_start, self.clock() - t_start
@@ -492,27 +622,33 @@ class SceneSelection:
             ):
                 break
             batches += 1
-            # a use with no exact-feasible grasp yet gets more of its grasps checked
-            boost = {u: 1 if b == 0 or any(pools[(u, a)].G for a in arms_for[u])
-                     else sc.starved_boost for u in USES}  # fmt: skip
+            # a use with no exact-feasible grasp yet gets more of its grasps checked, and
+            # more proposals
+            starved = {u: b > 0 and not any(pools[(u, a)].G for a in arms_for[u]) for u in USES}
+            boost = {u: sc.starved_boost if starved[u] else 1 for u in USES}
+            sizes = [sc.proposals * (sc.starved_proposals if starved[u] else 1) for u in USES]
             t0 = self.clock()
-            x, st = self.propose(sc, cfg.seed * 7919 + b)
+            x, st = self.propose(sc, cfg.seed * 7919 + b, sizes)
             smc.update(st)
             G = s.prior.to_pose(x, s.sampler.feats).detach()
             G64 = _np64(G)
-            Pn = sc.proposals
-            for u, rows in (("pick", slice(0, Pn)), ("place", slice(Pn, 2 * Pn))):
-                G64[rows], n_c = self.centre(G64[rows])
-                G64[rows], n_up = self.raise_fingers(G64[rows], u)
+            rows = {"pick": np.arange(sizes[0]), "place": sizes[0] + np.arange(sizes[1])}
+            for u in USES:
+                G64[rows[u]], n_c = self.centre(G64[rows[u]])
+                if starved[u]:  # turned only where nothing was feasible: measured on 35
+                    # suite tasks, turning every proposal changed the tuples of easy tasks
+                    # for ones that executed worse (4 of 35 lost)
+                    G64[rows[u]], n_roll = self.roll(G64[rows[u]], u, sc)
+                    counts[f"{u}_rolled"] += n_roll
+                G64[rows[u]], n_up = self.raise_fingers(G64[rows[u]], u)
                 counts[f"{u}_centred"] += n_c
                 counts[f"{u}_raised"] += n_up
             G = torch.as_tensor(G64, dtype=G.dtype)
             t1 = self.clock()
             timing["propose_s"] += t1 - t0
-            rows = {u: np.arange(Pn) + (0 if u == "pick" else Pn) for u in USES}
             passed = {}
             for u in USES:
-                counts[f"{u}_proposed"] += Pn
+                counts[f"{u}_proposed"] += len(rows[u])
                 passed[u] = self.screen(u, self.T_obj[u] @ G64[rows[u]], arms_for[u], sc, counts)
             t2 = self.clock()
             timing["screen_s"] += t2 - t1
@@ -522,13 +658,14 @@ class SceneSelection:
             cand = {}
             for u in USES:
                 c = np.unique(np.concatenate([i for i in passed[u].values()]))
-                c = c[np.argsort(-self.clearance[u][c], kind="stable")][: 4 * sc.keep * boost[u]]
+                c = c[np.argsort(-self.clearance[u][c], kind="stable")]
+                c = self.unblocked(u, G64[rows[u]], c, 4 * sc.keep * boost[u], counts)
                 cand[u] = rows[u][c]
             allc = np.concatenate([cand[u] for u in USES])
-            conf = np.zeros(2 * Pn)
+            conf = np.zeros(len(G64))
             if len(allc):
                 conf[allc] = s.disc.score(P_obj, G[allc].numpy().astype(np.float32), seed=cfg.seed)
-            good = np.zeros(2 * Pn, bool)
+            good = np.zeros(len(G64), bool)
             for u in USES:
                 c = cand[u][conf[cand[u]] >= cfg.min_confidence]
                 counts[f"{u}_grasp"] += len(cand[u]) - len(c)
@@ -541,12 +678,25 @@ class SceneSelection:
                     good[c[g]] = True
             t3 = self.clock()
             timing["quality_s"] += t3 - t2
+            # every pick / place pair so far had overlapping grippers: the grasps that clear
+            # the other use's feasible ones first (both fixed in the object frame)
+            crowded = cf == 0 and self.paired > 0 and self.grippers_hit >= self.paired
+            partners = {u: None for u in USES}
+            for u, o in zip(USES, USES[::-1], strict=True):
+                ps = [
+                    (g, c.width)
+                    for a in arms_for[o]
+                    for g, c in zip(pools[(o, a)].G, pools[(o, a)].check, strict=True)
+                ]
+                if crowded and ps:
+                    partners[u] = (np.stack([g for g, _ in ps]), np.array([w for _, w in ps]))
             for u in USES:
                 T = self.T_obj[u] @ G64[rows[u]]
                 for arm, idx in passed[u].items():
                     idx = idx[good[rows[u][idx]]]
                     self.check_grasps(u, arm, T, idx, conf[rows[u]], G64[rows[u]],
-                                      pools[(u, arm)], sc, counts, boost[u])  # fmt: skip
+                                      pools[(u, arm)], sc, counts, boost[u],
+                                      partners[u])  # fmt: skip
             t3b = self.clock()
             timing["check_s"] += t3b - t3
             t3 = t3b
@@ -555,10 +705,10 @@ class SceneSelection:
             # nothing reachable for any arm: more batches cannot help
             if any(
                 all(
-                    counts[f"{u}_{a}_ik"] >= counts[f"{u}_proposed"] - counts[f"{u}_sdf"]
+                    counts[f"{u}_{a}_ik"] >= counts[f"{u}_proposed"] - screened_out(u)
                     for a in arms_for[u]
                 )
-                and counts[f"{u}_proposed"] > counts[f"{u}_sdf"]
+                and counts[f"{u}_proposed"] > screened_out(u)
                 for u in USES
             ):
                 break
@@ -747,7 +897,7 @@ class SceneSelection:
             p = T_obj[:3, 3]
             dist = min(float(np.linalg.norm(p - self.base_pos[a])) for a in arms)
             grasp = counts[f"{u}_grasp"]
-            sdf = counts[f"{u}_sdf"]
+            sdf = sum(counts[f"{u}_{k}"] for k in ("sdf", "fingers", "gripper"))
             rest = n - sdf
             ik = min(counts[f"{u}_{a}_ik"] + counts[f"{u}_{a}_{pre}_ik"] for a in arms)
             who = "either arm" if len(arms) > 1 else f"the {arms[0]} arm"

@@ -407,3 +407,91 @@ def test_an_off_centre_grasp_is_moved_along_its_closing_axis_onto_the_object(cup
     off = cup.labeler._lines(Gc)["centre_offset"]
     assert np.abs(off).max() < 0.002
     np.testing.assert_allclose(Gc[:, :3, :3], G[:, :3, :3])  # moved, not turned
+
+
+# --- the open gripper against thin fixtures, turned grasps, crowded pairs -------------------
+BAR = """<mujoco><worldbody>
+<geom name="bar" type="box" pos="-0.3 {y} {z}" size="0.15 0.005 0.005"/>
+<body name="object" pos="-0.3 0.45 0.04"><freejoint/>
+<geom type="box" size="0.025 0.025 0.04" mass="0.2"/></body>
+<body name="target" mocap="true" pos="0.3 0.45 0.04"/>
+</worldbody></mujoco>"""
+
+
+def test_a_palm_through_a_thin_bar_is_screened_out_and_the_exact_check_agrees(tmp_path):
+    """A 1 cm bar through the open gripper's palm (outside its fingers) is a blur in the
+    2 cm voxel grid; the exact open-gripper screen rejects that pick before its quality
+    and exact checks (`pick_gripper`) and keeps the same grasp 12 cm higher (palm above the
+    bar), and the exact checker agrees on both."""
+    from twin.gripper import gripper_geometry
+
+    palm = next((c, h) for n, c, h, _s in gripper_geometry().boxes if n == "palm_col")
+    z0 = 0.05 + gripper_geometry().pad_center_z  # a top-down pick: pads 1 cm above the middle
+    bar_z = z0 - palm[0][2]  # the palm's centre height for that pick
+    path = tmp_path / "bar.xml"
+    path.write_text(BAR.format(y=0.45 + 0.025, z=bar_z))
+    sel = Selector(str(path))
+    ss = SceneSelection(sel)
+    poses = [_down([-0.3, 0.45, z0 + dz]) for dz in (0.0, 0.12)]
+    counts = Counter()
+    ss.screen("pick", np.stack(poses), ["left"], SceneConfig(), counts)
+    assert counts["pick_fingers"] == 0
+    T0 = sel.ctx.scene.task.T_world_object_init
+    G = np.linalg.inv(T0) @ np.stack(poses)
+    assert ss.unblocked("pick", G, np.array([0, 1]), 2, counts).tolist() == [1]
+    assert counts["pick_gripper"] == 1
+    f = sel.filter
+    for T, hit in zip(poses, (True, False), strict=True):
+        w = held_width(np.linalg.inv(T) @ T0, f.P)
+        sol = f._ik("left", T[None])
+        free = f.checker.free_branches(
+            "left", sol.q[0], sol.ok[0], {"right": f.home["right"]},
+            width={"left": min(f.stroke, w + f.motion.pregrasp_clearance), "right": f.stroke},
+            T_world_object=T0,
+        )  # fmt: skip
+        assert free.any() != hit
+
+
+def test_a_blocked_grasp_turns_about_its_closing_axis_to_a_clear_angle(tmp_path):
+    """roll: a pick whose palm hits the bar is turned about its closing axis through the
+    pads' centre (the pads stay where they are) to an angle that clears it; a clear grasp
+    is left as it is; rolls=1 (the default) turns nothing."""
+    from twin.gripper import gripper_geometry
+
+    palm = next((c, h) for n, c, h, _s in gripper_geometry().boxes if n == "palm_col")
+    z0 = 0.05 + gripper_geometry().pad_center_z
+    path = tmp_path / "bar.xml"
+    path.write_text(BAR.format(y=0.45 + 0.025, z=z0 - palm[0][2]))
+    sel = Selector(str(path))
+    ss = SceneSelection(sel)
+    T0 = sel.ctx.scene.task.T_world_object_init
+    G = np.linalg.inv(T0) @ np.stack([_down([-0.3, 0.45, z0]), _down([-0.3, 0.45, z0 + 0.12])])
+    sc = SceneConfig(rolls=12)
+    before = ss.quick_clearance(G, "pick")
+    G2, n = ss.roll(G, "pick", sc)
+    assert n == 1
+    np.testing.assert_allclose(G2[1], G[1])
+    assert ss.quick_clearance(G2, "pick")[0] > max(before[0], 0.0)
+    pads = np.array([0.0, 0.0, gripper_geometry().pad_center_z, 1.0])
+    np.testing.assert_allclose(G2[0] @ pads, G[0] @ pads, atol=1e-9)  # pads in place
+    np.testing.assert_allclose(G2[0][:3, 0], G[0][:3, 0], atol=1e-9)  # same closing axis
+    assert not np.allclose(G2[0][:3, 2], G[0][:3, 2])  # another approach
+    G3, n3 = ss.roll(G, "pick", SceneConfig(rolls=1))
+    assert n3 == 0 and np.array_equal(G3, G)
+
+
+def test_grasps_clearing_the_other_uses_grasps_are_the_compatible_ones(cup):
+    """compatible: a grasp is compatible with the other use's grasps when its gripper
+    clears at least one of them (grippers_overlap), not when it overlaps all."""
+    ss = SceneSelection(cup)
+    T0 = cup.ctx.scene.task.T_world_object_init
+    p = T0[:3, 3]
+    top = np.linalg.inv(T0) @ _down([p[0], p[1], p[2] + 0.17])
+    same = top.copy()
+    ok = ss.compatible(np.stack([top, same]), (np.stack([top]), np.array([0.05])))
+    assert ok.tolist() == [False, False]  # the same grasp twice overlaps itself
+    far = top.copy()
+    far[:3, 3] -= 0.5 * far[:3, 2]  # 50 cm back along its approach: clear of it
+    ok = ss.compatible(np.stack([top, far]), (np.stack([top, top]), np.array([0.05, 0.05])))
+    assert ok.tolist() == [False, True]
+    assert not ss.compatible(np.zeros((0, 4, 4)), (np.stack([top]), np.array([0.05]))).any()
