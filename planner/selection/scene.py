@@ -928,10 +928,11 @@ class SceneSelection:
             )
         stages = {k: v for k, v in sel.lost.items() if v}
         worst = max(stages, key=stages.get) if stages else "none"
-        crowded = counts["pairs"] and counts["pairs_overlap"] >= 0.9 * counts["pairs"]
+        n_hit = max(counts["pairs_overlap"], counts["pairs_grippers_hit"])
+        crowded = counts["pairs"] and n_hit >= 0.9 * counts["pairs"]
         if worst in ("rg_collision", "none") and crowded:
             return (
-                f"the grippers overlap on the object in {counts['pairs_overlap']} of "
+                f"the grippers overlap on the object in {n_hit} of "
                 f"{counts['pairs']} pick/place pairs and collide at the regrasp in "
                 f"{sel.lost['rg_collision']} of {sel.n} tuples: it is too small for two "
                 "grippers at once (a larger object, or a target pose that leaves room for "

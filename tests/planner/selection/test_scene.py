@@ -495,3 +495,17 @@ def test_grasps_clearing_the_other_uses_grasps_are_the_compatible_ones(cup):
     ok = ss.compatible(np.stack([top, far]), (np.stack([top, top]), np.array([0.05, 0.05])))
     assert ok.tolist() == [False, True]
     assert not ss.compatible(np.zeros((0, 4, 4)), (np.stack([top]), np.array([0.05]))).any()
+
+
+def test_the_reason_names_overlapping_grippers_when_every_pair_hit(cup):
+    """Feasible picks and places whose grippers overlap in every pair (the exact box test,
+    not only the coarse spheres) end with a reason that says so."""
+    from planner.selection.filter import STAGES
+    from planner.selection.select import Selection
+
+    ss = SceneSelection(cup)
+    counts = Counter(pick_proposed=96, place_proposed=96, pick_left_ok=5, place_right_ok=5,
+                     pairs=25, pairs_overlap=10, pairs_grippers_hit=25)  # fmt: skip
+    sel = Selection("t", SCENE, 0, {}, False, n=0, lost={k: 0 for k in STAGES})
+    why = ss.reason(sel, counts, {"pick": ["left"], "place": ["right"]})
+    assert why.startswith("the grippers overlap on the object in 25 of 25")
