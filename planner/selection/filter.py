@@ -199,8 +199,14 @@ class TupleFilter:
             return GraspCheck(arm, [], w, G, "pk_pre")
         return GraspCheck(arm, good, w, G)
 
-    def place_check(self, arm: str, other: str, i: int, sol: dict, T_pl: np.ndarray) -> GraspCheck:
-        """Place of grasp i (world pose T_pl) by arm, the other arm at home."""
+    def place_check(
+        self, arm: str, other: str, i: int, sol: dict, T_pl: np.ndarray, direct: bool = False
+    ) -> GraspCheck:
+        """Place of grasp i (world pose T_pl) by arm, the other arm at home. direct: when no
+        branch has a free pre-place and retreat, one whose place is free holding the object
+        and released (at one of the motion's release openings) will do: the motion then
+        plans its move to the place itself and leaves without the retreat (a target so
+        near the arm's own base that backing off along the approach is out of its reach)."""
         home = self.home
         G = np.linalg.inv(T_pl) @ self.T1
         w = held_width(G, self.P)
@@ -232,6 +238,15 @@ class TupleFilter:
             and self._nearest_free(arm, sol["place"], i, q, state, held) is not None
             and self._nearest_free(arm, sol["pl_retreat"], i, q, state, released) is not None
         ]
+        if not good and direct:
+            opened = [
+                {**released, "width": {arm: wr, other: self.stroke}}
+                for wr in release_widths(w, c, self.stroke)
+            ]
+            for q in br:
+                q_at = self._nearest_free(arm, sol["place"], i, q, state, held)
+                if q_at is not None and any(self._free(arm, q_at, state, o) for o in opened):
+                    good.append(q)
         if not good:
             return GraspCheck(arm, [], w, G, "pl_pre")
         return GraspCheck(arm, good, w, G)

@@ -71,6 +71,12 @@ class SceneConfig:
     #: pads on a sliver of the cup); with 12 no suite task more was feasible, and turning
     #: every proposal lost 4 of 35 executions (other tuples on easy tasks)
     rolls: int = 1
+    #: once the places are starved (none feasible after a batch), a place without a free
+    #: pre-place and retreat is accepted when its place pose is free holding and released
+    #: (TupleFilter.place_check direct): the motion plans the move to the place itself and
+    #: skips the retreat (suite_hard_16: a target near the right arm's base, every pre-place
+    #: out of reach or against the other arm; 0 -> 198 feasible tuples, executed)
+    direct_place: bool = True
     #: cell: only the cell config's (holding, receiving) roles; prefer: both assignments
     #: scored, the cell's get `role_bonus` in the ranking; any: both scored alike
     roles: str = "prefer"

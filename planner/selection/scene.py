@@ -468,11 +468,12 @@ class SceneSelection:
         return ~hit.reshape(n, m).all(1)
 
     def check_grasps(self, use, arm, T, idx, conf, G, pool: GraspPool, sc, counts, boost=1,
-                     partners=None):  # fmt: skip
+                     partners=None, direct=False):  # fmt: skip
         """Exact pick/place checks of screened grasps idx for arm, until `keep` pass (at most
         2 keep x boost checked); the passing ones join the pool. partners: the other use's
         feasible grasps when every pair so far had overlapping grippers; the grasps that
-        clear one of them are checked first."""
+        clear one of them are checked first. direct: places without a free pre-place and
+        retreat may pass (TupleFilter.place_check)."""
         f = self.s.filter
         other = next(a for a in self.cell_roles if a != arm)
         # the clear ones (screen_clearance) first, by confidence; then the rest by clearance
@@ -491,9 +492,10 @@ class SceneSelection:
         for j, i in enumerate(idx):
             if found == sc.keep:
                 break
-            chk: GraspCheck = (f.pick_check if use == "pick" else f.place_check)(
-                arm, other, j, sols, T[i]
-            )
+            if use == "pick":
+                chk: GraspCheck = f.pick_check(arm, other, j, sols, T[i])
+            else:
+                chk = f.place_check(arm, other, j, sols, T[i], direct=direct)
             if not chk.ok:
                 counts[f"{use}_{arm}_{chk.lost}"] += 1
                 continue
@@ -696,7 +698,7 @@ class SceneSelection:
                     idx = idx[good[rows[u][idx]]]
                     self.check_grasps(u, arm, T, idx, conf[rows[u]], G64[rows[u]],
                                       pools[(u, arm)], sc, counts, boost[u],
-                                      partners[u])  # fmt: skip
+                                      partners[u], sc.direct_place and starved[u])  # fmt: skip
             t3b = self.clock()
             timing["check_s"] += t3b - t3
             t3 = t3b

@@ -509,3 +509,31 @@ def test_the_reason_names_overlapping_grippers_when_every_pair_hit(cup):
     sel = Selection("t", SCENE, 0, {}, False, n=0, lost={k: 0 for k in STAGES})
     why = ss.reason(sel, counts, {"pick": ["left"], "place": ["right"]})
     assert why.startswith("the grippers overlap on the object in 25 of 25")
+
+
+def test_a_place_whose_pre_place_is_out_of_reach_is_placed_directly():
+    """suite_hard_16: the target stands by the right arm's base, where backing off along
+    the approach (pre-place, retreat) leaves the right arm's reach and the left arm's
+    pre-places meet the right arm at home. Without direct places nothing is feasible; with
+    them (the default, once the places are starved) the chosen place fails the strict check
+    only at its pre-poses, and the motion plans the move to the place itself: the plan
+    verifies at every 2 ms sample."""
+    from planner.api import PlanConfig, Planner
+    from planner.motion.verify import verify_plan
+    from twin.task import SUITE_DIR
+
+    path = str(SUITE_DIR / "suite_hard_16.xml")
+    sel = Selector(path)
+    strict = sel.select(SamplerConfig(mode=SCENE, seed=0, scene=SceneConfig(
+        max_batches=2, direct_place=False)))  # fmt: skip
+    assert not strict.feasible and "place" in strict.reason
+    res = Planner(path, selector=sel).run(PlanConfig(alternatives=2))
+    assert res.ok, res.attempts[-1].reason
+    arm = res.plan.roles["receiving"]
+    T_pl = np.asarray(res.plan.key_poses["pl"])
+    f = sel.filter
+    other = next(a for a in ("left", "right") if a != arm)
+    sols = f.place_ik(arm, T_pl[None])
+    assert f.place_check(arm, other, 0, sols, T_pl).lost == "pl_pre"
+    assert f.place_check(arm, other, 0, sols, T_pl, direct=True).ok
+    assert verify_plan(res.plan, Planner(path, selector=sel).scene).ok
