@@ -16,6 +16,10 @@ from twin.cell import ARMS, JOINT_NAMES, MJCF_DIR, CellConfig, load_cell
 from twin.task import Task, load_task
 
 UR12E_XML = MJCF_DIR / "ur12e" / "ur12e.xml"
+#: contype/conaffinity bits of the twin's pad contact grid (`grid_pad_contacts`): the default
+#: bit 1 for everything else, PAD_BIT on the whole pads, GRID_BIT between the grid cells and
+#: the object's mesh parts
+PAD_BIT, GRID_BIT = 4, 2
 CELL_XML = MJCF_DIR / "cell" / "cell.xml"
 TABLE_GEOM = "table"
 
@@ -101,11 +105,58 @@ def build_spec(task: Task, cell: CellConfig) -> mujoco.MjSpec:
     return root
 
 
-def build_scene(task: Task | str, cell: CellConfig | None = None) -> Scene:
-    """Compile cell + task. `task` is a Task or a built-in name / path."""
+def grid_pad_contacts(spec: mujoco.MjSpec, grid: tuple[int, int]) -> None:
+    """The pads touch the object's mesh parts through a grid of cells (physics only).
+
+    MuJoCo's convex collider gives one contact point per geom pair (multi-point convex
+    collision is off in the twin, twin.sim.DISABLE_FLAGS). A mesh face pressed against a pad
+    then touches it at one point, at a corner of the overlap that jumps from step to step.
+    Squeezed at the two pads' points that sit at different heights, the object feels a
+    couple that only friction can balance: in a 100 N grip on a 0.1 kg chevron all four pad
+    contacts sat at the friction limit at rest (|f_t| = f_n), and the first acceleration of
+    the lift slid the object 6-16 mm along the pads (suite_medium_19, then dropped at the
+    handover). Each pad is split here into grid (ny along its width, nz along its height)
+    boxes that tile it exactly, with the pad's contact settings; they collide only with the
+    object's mesh geoms, and the whole pad no longer does (bits PAD_BIT / GRID_BIT). A mesh
+    face then touches the pad at up to ny x nz points spread over the overlap, as a pressure
+    distribution would. Box parts keep the whole pad: the box-box collider already gives
+    the face's corner points (and a grid's seams would catch box edges). The geometry, the
+    pads' ids and everything else that collides with the pads are unchanged."""
+    ny, nz = grid
+    for g in list(spec.geoms):
+        name = g.name
+        if not (name.endswith("gripper/pad_left") or name.endswith("gripper/pad_right")):
+            continue
+        hx, hy, hz = g.size
+        for iy in range(ny):
+            for iz in range(nz):
+                g.parent.add_geom(
+                    name=f"{name}_grid{iy}{iz}",
+                    type=mujoco.mjtGeom.mjGEOM_BOX,
+                    size=[hx, hy / ny, hz / nz],
+                    pos=[g.pos[0], g.pos[1] - hy + hy / ny * (2 * iy + 1),
+                         g.pos[2] - hz + hz / nz * (2 * iz + 1)],
+                    quat=g.quat, friction=g.friction, condim=g.condim, solref=g.solref,
+                    solimp=g.solimp, priority=g.priority, margin=g.margin, gap=g.gap,
+                    contype=0, conaffinity=GRID_BIT, group=g.group, density=0, rgba=g.rgba,
+                )  # fmt: skip
+        g.contype, g.conaffinity = PAD_BIT, PAD_BIT | 1
+    for g in spec.body("object").geoms:
+        if g.type == mujoco.mjtGeom.mjGEOM_MESH and g.contype:
+            g.contype, g.conaffinity = GRID_BIT, 1
+
+
+def build_scene(
+    task: Task | str, cell: CellConfig | None = None, pad_grid: tuple[int, int] | None = None
+) -> Scene:
+    """Compile cell + task. `task` is a Task or a built-in name / path. pad_grid: the pads
+    touch mesh parts through a grid of (ny, nz) cells (`grid_pad_contacts`; the twin's
+    physics); None: the pads as modelled (what the planner checks)."""
     cell = load_cell() if cell is None else cell
     task = load_task(task) if not isinstance(task, Task) else task
     spec = build_spec(task, cell)
+    if pad_grid is not None:
+        grid_pad_contacts(spec, pad_grid)
     # the composed model's home keyframe (both arms at home, grippers open, object at its
     # initial pose): declared here, filled in after the one compile that gives the addresses
     spec.add_key(name="home")

@@ -19,6 +19,9 @@ GRIPPER_CLOSE_CMD = -0.02  #: [m] commanded past closed so the pads squeeze at t
 #: suite stand's plate) it produced contacts 42 mm deep for one step, which launched a placed
 #: bottle off its stand at 1.2 m/s (suite_easy_12); single-point convex contacts do not
 DISABLE_FLAGS = int(mujoco.mjtDisableBit.mjDSBL_MULTICCD)
+#: the pads touch the object's mesh parts through 3 x 6 cells of 6.7 x 6.7 mm
+#: (twin.scene.grid_pad_contacts): several points over a face instead of one corner
+PAD_GRID = (3, 6)
 
 
 def site_pose(data: mujoco.MjData, site: int) -> np.ndarray:
@@ -41,7 +44,7 @@ class Twin:
     """Cell + task in MuJoCo. Joint setpoints go through `JointServo`; `step()` advances 2 ms."""
 
     def __init__(self, task, cell=None, scene: Scene | None = None):
-        self.scene = scene if scene is not None else build_scene(task, cell)
+        self.scene = scene if scene is not None else build_scene(task, cell, pad_grid=PAD_GRID)
         self.model = self.scene.model
         self.model.opt.disableflags |= DISABLE_FLAGS
         self.data = mujoco.MjData(self.model)

@@ -44,3 +44,60 @@ def test_object_set_on_a_thin_stand_plate_rests_there():
                 deepest = min([deepest] + [c.dist for c in tw.data.contact[: tw.data.ncon]])
     assert v_max < 0.1, f"object launched at {v_max:.2f} m/s"
     assert deepest > -0.003, f"a contact {-deepest * 1000:.1f} mm deep"
+
+
+#: suite_medium_19's seed-0 pick (scene mode at 2acae99): near top-down across one arm of
+#: the mesh chevron (0.1 kg), T_world_grasp
+MEDIUM_19_PICK = [
+    [-0.83214, 0.54948, 0.07494, -0.34037],
+    [0.55455, 0.82547, 0.10522, 0.47597],
+    [-0.00405, 0.12911, -0.99162, 0.24785],
+    [0.0, 0.0, 0.0, 1.0],
+]
+
+
+def test_a_grip_on_a_mesh_part_is_spread_over_the_pads_and_holds_through_a_lift():
+    """The pads touch mesh parts through a grid of cells (twin.scene.grid_pad_contacts).
+    With one convex contact point per pad and part, this 100 N grip on a 0.1 kg chevron sat
+    at the friction limit at rest (|f_t| = 0.97 f_n summed over its 4 contacts) and a lift
+    of 0.15 m in 0.6 s and back slid it 8 mm along the pads (the suite's handover drop)."""
+    from pathlib import Path
+
+    import mujoco
+    import numpy as np
+    from grasp_scripts import arm_ik, cartesian_move
+
+    from twin.sim import Twin
+
+    repo = Path(__file__).resolve().parents[2]
+    tw = Twin(repo / "mjcf/tasks/suite/suite_medium_19.xml")
+    m, d, arm = tw.model, tw.data, "left"
+    G = np.array(MEDIUM_19_PICK)
+    pre = G.copy()
+    pre[:3, 3] -= 0.05 * G[:3, 2]
+    tw.set_q(arm, arm_ik(tw, arm, pre, tw.get_q(arm)))
+    tw.step(20)
+    cartesian_move(tw, arm, pre, G, 0.3)
+    tw.step(20)
+    tw.gripper(arm, close=True)
+    tw.step(150)
+    T0 = np.linalg.inv(tw.grasp_pose(arm)) @ tw.object_pose()
+    gripper = set(tw.scene.arms[arm].body_ids.tolist())
+    fn = ft = 0.0
+    n = 0
+    f = np.zeros(6)
+    for i in range(d.ncon):
+        b = {m.geom_bodyid[d.contact[i].geom1], m.geom_bodyid[d.contact[i].geom2]}
+        if tw.scene.object_body in b and b & gripper:
+            mujoco.mj_contactForce(m, d, i, f)
+            fn, ft, n = fn + f[0], ft + float(np.linalg.norm(f[1:3])), n + 1
+    assert fn > 150, f"grip force {fn:.0f} N"
+    assert ft < 0.7 * fn, f"at rest the grip needs {ft:.0f} N of friction for {fn:.0f} N"
+    up = G.copy()
+    up[2, 3] += 0.15
+    cartesian_move(tw, arm, tw.grasp_pose(arm), up, 0.6)
+    cartesian_move(tw, arm, up, G, 0.6)
+    T1 = np.linalg.inv(tw.grasp_pose(arm)) @ tw.object_pose()
+    slip = float(np.linalg.norm(T1[:3, 3] - T0[:3, 3]))
+    assert slip < 0.002, f"slid {slip * 1000:.1f} mm in the grip"
+    assert n >= 8, f"the pads touch the chevron at {n} points"
