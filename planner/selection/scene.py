@@ -451,7 +451,7 @@ class SceneSelection:
         return np.asarray(out[:n], int)
 
     # --- 3. exact checks per grasp -------------------------------------------------------
-    def compatible(self, G: np.ndarray, partners, limit: int = 64) -> np.ndarray:
+    def compatible(self, G: np.ndarray, partners, limit: int = 256) -> np.ndarray:
         """Whether each object-frame grasp G (n, 4, 4), closed on the object, clears at
         least one of the other use's feasible grasps partners = (G (m, 4, 4), widths (m,))
         (at most `limit` of them, the first): pairs whose grippers overlap fail at every
@@ -681,17 +681,22 @@ class SceneSelection:
             t3 = self.clock()
             timing["quality_s"] += t3 - t2
             # every pick / place pair so far had overlapping grippers: the grasps that clear
-            # the other use's feasible ones first (both fixed in the object frame)
+            # one of the other use's (its feasible ones and this batch's good candidates)
+            # are checked first (both fixed in the object frame)
             crowded = cf == 0 and self.paired > 0 and self.grippers_hit >= self.paired
             partners = {u: None for u in USES}
-            for u, o in zip(USES, USES[::-1], strict=True):
-                ps = [
-                    (g, c.width)
-                    for a in arms_for[o]
-                    for g, c in zip(pools[(o, a)].G, pools[(o, a)].check, strict=True)
-                ]
-                if crowded and ps:
-                    partners[u] = (np.stack([g for g, _ in ps]), np.array([w for _, w in ps]))
+            if crowded:
+                stroke = self.s.filter.stroke
+                for u, o in zip(USES, USES[::-1], strict=True):
+                    Gs = [g for a in arms_for[o] for g in pools[(o, a)].G]
+                    ws = [c.width for a in arms_for[o] for c in pools[(o, a)].check]
+                    new = rows[o][good[rows[o]]]
+                    if len(new):
+                        span, _ = self._span(torch.as_tensor(G64[new], dtype=torch.float32))
+                        Gs += list(G64[new])
+                        ws += np.minimum(2 * span.numpy(), stroke).tolist()
+                    if Gs:
+                        partners[u] = (np.stack(Gs[::-1]), np.array(ws[::-1]))
             for u in USES:
                 T = self.T_obj[u] @ G64[rows[u]]
                 for arm, idx in passed[u].items():
