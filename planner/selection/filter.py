@@ -85,6 +85,8 @@ class GraspCheck:
     width: float  #: [m] held width of this grasp
     G: np.ndarray  #: (4, 4) T_grasp_object of the grasp
     lost: str | None = None  #: stage name (pk_ik, pk_collision, pk_pre, pl_...) or None
+    #: a place passed without a free pre-place and retreat (place_check direct)
+    direct: bool = False
 
     @property
     def ok(self) -> bool:
@@ -247,6 +249,8 @@ class TupleFilter:
                 q_at = self._nearest_free(arm, sol["place"], i, q, state, held)
                 if q_at is not None and any(self._free(arm, q_at, state, o) for o in opened):
                     good.append(q)
+            if good:
+                return GraspCheck(arm, good, w, G, direct=True)
         if not good:
             return GraspCheck(arm, [], w, G, "pl_pre")
         return GraspCheck(arm, good, w, G)

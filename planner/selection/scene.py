@@ -847,6 +847,9 @@ class SceneSelection:
         comp = sc.w_conf * _norm(conf) + (1 - sc.w_conf) * (1 - _norm(travel))
         if sc.roles == "prefer":
             comp = comp + sc.role_bonus * np.array([t["roles"] == self.cell_roles for t in feas])
+        # direct places after the others: the motion plans into the place and out of it
+        # without the straight approach and retreat
+        comp = comp - 2.0 * np.array([t["place"].direct for t in feas])
         order = np.argsort(-comp, kind="stable")
 
         def poses(t):

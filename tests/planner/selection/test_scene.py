@@ -535,5 +535,6 @@ def test_a_place_whose_pre_place_is_out_of_reach_is_placed_directly():
     other = next(a for a in ("left", "right") if a != arm)
     sols = f.place_ik(arm, T_pl[None])
     assert f.place_check(arm, other, 0, sols, T_pl).lost == "pl_pre"
-    assert f.place_check(arm, other, 0, sols, T_pl, direct=True).ok
+    chk = f.place_check(arm, other, 0, sols, T_pl, direct=True)
+    assert chk.ok and chk.direct
     assert verify_plan(res.plan, Planner(path, selector=sel).scene).ok
