@@ -20,6 +20,12 @@ UR12E_XML = MJCF_DIR / "ur12e" / "ur12e.xml"
 #: bit 1 for everything else, PAD_BIT on the whole pads, GRID_BIT between the grid cells and
 #: the object's mesh parts
 PAD_BIT, GRID_BIT = 4, 2
+#: contype of the twin's contact feet on the object's mesh parts (`hull_feet`): they touch
+#: what has bit 1 (fixtures, table, arm links), never the pads or their grid
+FOOT_BIT = 8
+FOOT_RADIUS = 0.001  #: [m]
+FOOT_MIN_FACET = 1e-4  #: [m^2] hull facets that get feet: those an object can rest on
+FOOT_MAX = 64  #: feet per mesh part at most (the largest facets first)
 CELL_XML = MJCF_DIR / "cell" / "cell.xml"
 TABLE_GEOM = "table"
 
@@ -146,17 +152,115 @@ def grid_pad_contacts(spec: mujoco.MjSpec, grid: tuple[int, int]) -> None:
             g.contype, g.conaffinity = GRID_BIT, 1
 
 
+def _hull_planes(hull) -> list[tuple[np.ndarray, float, np.ndarray, float]]:
+    """The facets of a convex hull: (unit normal, offset, vertex ids, area) per plane, the
+    coplanar triangles merged."""
+    n = hull.face_normals
+    h = np.einsum("ij,ij->i", n, hull.vertices[hull.faces[:, 0]])
+    out: list = []
+    done = np.zeros(len(n), bool)
+    for i in np.argsort(-hull.area_faces):
+        if done[i]:
+            continue
+        same = ~done & (n @ n[i] > 1 - 1e-6) & (np.abs(h - h[i]) < 1e-6)
+        done |= same
+        out.append(
+            (n[i], float(h[i]), np.unique(hull.faces[same]), float(hull.area_faces[same].sum()))
+        )
+    return out
+
+
+def foot_centres(
+    mesh, radius: float = FOOT_RADIUS, min_area: float = FOOT_MIN_FACET, limit: int = FOOT_MAX
+) -> np.ndarray:
+    """(n, 3) centres of spheres of `radius` inside the convex hull of `mesh`, one at each
+    corner of each facet of at least `min_area`, tangent to the facet's plane and as close
+    to its corner as the hull's other planes allow (largest facets first, at most `limit`).
+    Resting on such a facet, the part touches a flat support at its corners."""
+    hull = mesh.convex_hull
+    planes = _hull_planes(hull)
+    N = np.array([p[0] for p in planes])
+    H = np.array([p[1] for p in planes])
+    feet: list[np.ndarray] = []
+    for n, _h, vid, area in sorted(planes, key=lambda p: -p[3]):
+        if area < min_area:
+            break
+        V = hull.vertices[vid]
+        centre = V.mean(0)
+        for v in V:
+            if np.linalg.norm(centre - v) < 2 * radius:
+                continue
+            # from the corner, tangent to the facet, pushed in along the facet by the other
+            # planes it crosses (alternating projections within the facet's plane)
+            c = v - radius * n
+            for _ in range(8):
+                over = N @ c + radius - H
+                g = int(np.argmax(over))
+                if over[g] <= 1e-7:
+                    break
+                d = -(N[g] - n * (N[g] @ n))
+                c = c + d * over[g] / max(float(-(N[g] @ d)), 1e-9)
+            if (N @ c + radius - H).max() > 1e-6:
+                continue
+            feet.append(c)
+            if len(feet) >= limit:
+                return np.array(feet)
+    return np.array(feet).reshape(-1, 3)
+
+
+def hull_feet(spec: mujoco.MjSpec, task: Task) -> int:
+    """Spheres at the corners of the object's mesh parts' resting facets (physics only).
+
+    MuJoCo's convex collider gives one contact point per geom pair (multi-point convex
+    collision is off in the twin, twin.sim.DISABLE_FLAGS). A mesh part resting on a flat
+    fixture then stands on one point that jumps between the corners of its face from step to
+    step, and the object rocks and creeps: the suite's wedges slid 14-20 mm in 2 s at rest in
+    their bins (suite_hard_08, suite_hard_18, suite_medium_08: picked off their planned
+    grasp and dropped or missed at the regrasp) and one fell off its target (suite_medium_18,
+    179 deg). Small spheres (sphere-box and sphere-cylinder contacts are exact) inside each
+    mesh part at the corners of its hull facets give a resting face its corner points as the
+    multi-point collider would, without its deep contacts on thin cylinders. They have no
+    mass, touch what has contact bit 1 (fixtures, table, arm links) and never the pads.
+    Returns the number of feet added."""
+    from twin.task import geom_mesh_in_body
+
+    m = task.model
+    body = spec.body("object")
+    # the object's colliding geoms, in the same order in the task's model and in the spec
+    parts = list(zip(task.object_geom_ids(), [g for g in body.geoms if g.contype], strict=True))
+    added = 0
+    for k, (gid, ref) in enumerate(parts):
+        if m.geom_type[gid] != mujoco.mjtGeom.mjGEOM_MESH:
+            continue
+        for i, c in enumerate(foot_centres(geom_mesh_in_body(m, gid))):
+            body.add_geom(
+                name=f"object_foot{k}_{i}", type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                size=[FOOT_RADIUS, 0, 0], pos=c, density=0, group=4,
+                friction=ref.friction, condim=ref.condim, solref=ref.solref, solimp=ref.solimp,
+                priority=ref.priority, margin=ref.margin, gap=ref.gap,
+                contype=FOOT_BIT, conaffinity=1, rgba=[0.9, 0.2, 0.2, 1],
+            )  # fmt: skip
+            added += 1
+    return added
+
+
 def build_scene(
-    task: Task | str, cell: CellConfig | None = None, pad_grid: tuple[int, int] | None = None
+    task: Task | str,
+    cell: CellConfig | None = None,
+    pad_grid: tuple[int, int] | None = None,
+    feet: bool = False,
 ) -> Scene:
     """Compile cell + task. `task` is a Task or a built-in name / path. pad_grid: the pads
     touch mesh parts through a grid of (ny, nz) cells (`grid_pad_contacts`; the twin's
-    physics); None: the pads as modelled (what the planner checks)."""
+    physics); None: the pads as modelled (what the planner checks). feet: spheres at the
+    corners of the mesh parts' resting facets (`hull_feet`; the twin's physics)."""
     cell = load_cell() if cell is None else cell
     task = load_task(task) if not isinstance(task, Task) else task
     spec = build_spec(task, cell)
     if pad_grid is not None:
         grid_pad_contacts(spec, pad_grid)
+    if feet:
+        hull_feet(spec, task)
     # the composed model's home keyframe (both arms at home, grippers open, object at its
     # initial pose): declared here, filled in after the one compile that gives the addresses
     spec.add_key(name="home")
@@ -188,7 +292,11 @@ def build_scene(
     obj = m.body("object")
     jnt = m.body_jntadr[obj.id]
     obj_geoms = np.array(
-        [g for g in range(m.ngeom) if m.geom_bodyid[g] == obj.id and m.geom_contype[g]]
+        [
+            g
+            for g in range(m.ngeom)
+            if m.geom_bodyid[g] == obj.id and m.geom_contype[g] and m.geom_contype[g] != FOOT_BIT
+        ]
     )
     robot_bodies = set(np.concatenate([a.body_ids for a in arms.values()]).tolist())
     static = np.array(

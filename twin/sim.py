@@ -44,7 +44,9 @@ class Twin:
     """Cell + task in MuJoCo. Joint setpoints go through `JointServo`; `step()` advances 2 ms."""
 
     def __init__(self, task, cell=None, scene: Scene | None = None):
-        self.scene = scene if scene is not None else build_scene(task, cell, pad_grid=PAD_GRID)
+        self.scene = (
+            scene if scene is not None else build_scene(task, cell, pad_grid=PAD_GRID, feet=True)
+        )
         self.model = self.scene.model
         self.model.opt.disableflags |= DISABLE_FLAGS
         self.data = mujoco.MjData(self.model)

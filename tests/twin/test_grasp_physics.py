@@ -101,3 +101,58 @@ def test_a_grip_on_a_mesh_part_is_spread_over_the_pads_and_holds_through_a_lift(
     slip = float(np.linalg.norm(T1[:3, 3] - T0[:3, 3]))
     assert slip < 0.002, f"slid {slip * 1000:.1f} mm in the grip"
     assert n >= 8, f"the pads touch the chevron at {n} points"
+
+
+@pytest.mark.parametrize("task", ["suite_hard_08", "suite_medium_08", "suite_medium_18"])
+def test_a_mesh_part_resting_on_a_flat_face_stays_where_it_was_set(task):
+    """A mesh wedge on its base on a bin's floor (and on a shelf, at medium_18's target)
+    stands on the feet at its base's corners (twin.scene.hull_feet). With one convex contact
+    point per part and fixture it rocked and crept 14-20 mm in 2 s (and medium_18's fell
+    over, 179 deg): picked off its planned grasp, missed at the regrasp."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from twin.sim import Twin
+    from twin.task import load_task
+
+    repo = Path(__file__).resolve().parents[2]
+    t = load_task(repo / f"mjcf/tasks/suite/{task}.xml")
+    for T in (t.T_world_object_init, t.T_world_object_target):
+        tw = Twin(t)
+        tw.set_object_pose(T)
+        tw.step(50)
+        T0 = tw.object_pose()
+        tw.step(1000)
+        T1 = tw.object_pose()
+        moved = float(np.linalg.norm(T1[:3, 3] - T0[:3, 3]))
+        turned = np.degrees(
+            np.arccos(np.clip((np.trace(T0[:3, :3].T @ T1[:3, :3]) - 1) / 2, -1, 1))
+        )
+        assert moved < 0.001 and turned < 0.5, (
+            f"{task}: moved {moved * 1000:.1f} mm, {turned:.1f} deg"
+        )
+
+
+def test_feet_sit_inside_the_hull_at_the_corners_of_its_resting_facets():
+    """twin.scene.foot_centres: each sphere lies inside the hull, touching a facet's plane,
+    and a box gets one near each corner of each face (6 faces x 4)."""
+    import numpy as np
+    import trimesh
+
+    from twin.scene import FOOT_RADIUS, foot_centres
+
+    box = trimesh.creation.box(extents=[0.1, 0.06, 0.04])
+    c = foot_centres(box)
+    assert c.shape == (24, 3)
+    hull = box.convex_hull
+    d = (
+        hull.face_normals @ c.T
+        - np.einsum("ij,ij->i", hull.face_normals, hull.vertices[hull.faces[:, 0]])[:, None]
+    )
+    assert (d <= -FOOT_RADIUS + 1e-6).all(), "a foot sticks out of the hull"
+    assert (np.abs(d + FOOT_RADIUS) < 1e-6).any(0).all(), "a foot touches no facet"
+    # at the corners: inset by about its radius along each axis of the box
+    assert np.allclose(np.abs(c), np.array([0.05, 0.03, 0.02]) - FOOT_RADIUS, atol=FOOT_RADIUS)
+    tiny = trimesh.creation.box(extents=[0.005, 0.005, 0.005])  # facets below the rest area
+    assert len(foot_centres(tiny)) == 0
