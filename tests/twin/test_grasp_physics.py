@@ -111,8 +111,7 @@ def test_a_mesh_part_resting_on_a_flat_face_stays_where_it_was_set(task):
     over, 179 deg): picked off its planned grasp, missed at the regrasp."""
     from pathlib import Path
 
-    import numpy as np
-
+    from executor.metrics import pose_error
     from twin.sim import Twin
     from twin.task import load_task
 
@@ -124,11 +123,7 @@ def test_a_mesh_part_resting_on_a_flat_face_stays_where_it_was_set(task):
         tw.step(50)
         T0 = tw.object_pose()
         tw.step(1000)
-        T1 = tw.object_pose()
-        moved = float(np.linalg.norm(T1[:3, 3] - T0[:3, 3]))
-        turned = np.degrees(
-            np.arccos(np.clip((np.trace(T0[:3, :3].T @ T1[:3, :3]) - 1) / 2, -1, 1))
-        )
+        moved, turned = pose_error(T0, tw.object_pose())
         assert moved < 0.001 and turned < 0.5, (
             f"{task}: moved {moved * 1000:.1f} mm, {turned:.1f} deg"
         )
