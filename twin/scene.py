@@ -216,11 +216,12 @@ def hull_feet(spec: mujoco.MjSpec, task: Task) -> int:
     fixture then stands on one point that jumps between the corners of its face from step to
     step, and the object rocks and creeps: the suite's wedges slid 14-20 mm in 2 s at rest in
     their bins (suite_hard_08, suite_hard_18, suite_medium_08: picked off their planned
-    grasp and dropped or missed at the regrasp) and one fell off its target (suite_medium_18,
-    179 deg). Small spheres (sphere-box and sphere-cylinder contacts are exact) inside each
-    mesh part at the corners of its hull facets give a resting face its corner points as the
-    multi-point collider would, without its deep contacts on thin cylinders. They have no
-    mass, touch what has contact bit 1 (fixtures, table, arm links) and never the pads.
+    grasp and dropped or missed at the regrasp) and one fell over where it was set
+    (suite_medium_18, 179 deg). Small spheres (a sphere's contact with a box is exact)
+    inside each mesh part at the corners of its hull facets give a resting face its corner
+    points as the multi-point collider would, without its deep contacts on thin cylinders.
+    They have no mass, touch what has contact bit 1 (fixtures, table, arm links) and never
+    the pads.
     Returns the number of feet added."""
     from twin.task import geom_mesh_in_body
 
