@@ -39,6 +39,9 @@ from link import protocol as P
 
 Clock = Callable[[], float]  #: returns [s] on a monotonic clock
 END_GRACE_S = 0.004  #: [s] after the executor's token goes, wait this long for its END
+DRAIN_ABOVE = 2  #: realtime: a queue longer than this that stands for DRAIN_AFTER periods
+DRAIN_AFTER = 25  #: is drained (one extra setpoint per period), see take_realtime
+HARD_BACKLOG_FACTOR = 20  #: realtime: a backlog beyond this * max_backlog is cut (take_realtime)
 MAX_CLOSED = 100_000  #: session ids remembered as ended (replay protection)
 
 
@@ -144,6 +147,8 @@ class ArmCore:
         self._on_setpoint = on_setpoint
         self._lock = threading.Lock()
         self._pending: collections.deque[P.Servo] = collections.deque()
+        self._drain_ref: tuple[int, np.ndarray] | None = None  # (session, q) last taken
+        self._rt_tick = self._rt_low = 0  # take_realtime calls; the last with a short queue
         self._gripper_cmds: collections.deque[P.GripperCommand] = collections.deque()
         self.counters = Counters()
         self.mode = P.Mode.IDLE
@@ -387,20 +392,50 @@ class ArmCore:
 
     def take_realtime(self, now: float | None = None) -> P.Servo | None:
         """The setpoint for this realtime period: the newest one (max_backlog 0, what a robot
-        controller does), or the oldest of at most max_backlog queued ones, skipping one extra
-        per period while more than two wait (a simulation that catches up after a scheduling
-        hiccup applies them nearly in order and drains the backlog)."""
+        controller does), or a backlog drained in order (a simulation or a bridge that catches
+        up after a scheduling hiccup applies the queued setpoints nearly in order).
+
+        Draining skips queued setpoints: one extra per period once more than DRAIN_ABOVE have
+        waited at DRAIN_AFTER periods in a row, this one included (a standing backlog, not a passing
+        burst: a burst after the executor stalled is applied in order, and the queue it leaves
+        is a jitter buffer for the next stall), and at once down to max_backlog when more
+        wait. A skip is taken only while the step from the last applied setpoint to the one
+        taken stays within the joint speed limit (vmax * period, what a servo can follow and
+        what the bridge clamps to), so every applied setpoint is one the executor sent and none
+        needs clamping; a fast motion drains more slowly. Beyond HARD_BACKLOG_FACTOR *
+        max_backlog (a long stall) the backlog is cut to that regardless, and the jump is left
+        to the robot side's clamp."""
         if self.max_backlog <= 0:
             return self.latest_setpoint(now)
         now = self.clock() if now is None else now
         with self._lock:
             self._judge_loss_locked(now)
-            n = len(self._pending)
-            n_skip = max(n - self.max_backlog, 1 if n > 2 else 0)
-            for _ in range(n_skip):  # drain a backlog: skip one extra setpoint per period
-                self._pending.popleft()
+            pend = self._pending
+            n = len(pend)
+            self._rt_tick += 1
+            if n <= DRAIN_ABOVE:
+                self._rt_low = self._rt_tick
+            if n == 0:
+                return None
+            standing = self._rt_tick - self._rt_low >= DRAIN_AFTER  # not a passing burst
+            want = max(n - self.max_backlog, 1 if standing else 0)
+            n_skip = 0
+            if want:
+                ref = self._drain_ref
+                # from the last setpoint taken in this session, else from the measured q
+                q_ref = ref[1] if ref is not None and ref[0] == pend[0].session else self._q_meas
+                reach = self.limits.vmax * self.limits.period * (1 + 1e-9) + 1e-12
+                for k in range(1, want + 1):  # pend[k] would be applied after skipping k
+                    if np.any(np.abs(pend[k].q - q_ref) > reach):
+                        break
+                    n_skip = k
+            n_skip = max(n_skip, n - HARD_BACKLOG_FACTOR * self.max_backlog)
+            for _ in range(n_skip):
+                pend.popleft()
                 self.counters.superseded += 1
-            return self._pending.popleft() if self._pending else None
+            sp = pend.popleft()
+            self._drain_ref = (sp.session, sp.q)
+            return sp
 
     def apply(self, sp: P.Servo) -> None:
         if self.mode != P.Mode.TRACKING:

@@ -12,21 +12,28 @@ on setpoints stopping, on the executor's token gone, on a hold command, on a rob
   hiccup is applied in order and drained, as on the twin), else the last target again.
 
 `serve()` is the 500 Hz loop: initPeriod, read the robot, apply, publish, waitPeriod on a
-drift-free schedule (see `PeriodClock`).
+drift-free schedule (see `PeriodClock`). It runs as the executor's and the twin's loops do
+(docs/realtime.md): SCHED_FIFO or a lower nice value for its thread and Zenoh's where
+permitted (one line on stderr says what it got), the set-up's objects frozen out of the
+garbage collector, a short GIL switch interval.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import datetime
+import gc
 import json
+import sys
 import threading
 import time
 
 import numpy as np
 
 from link import protocol as P
-from link.robot_side import ArmServer
+from link.robot_side import ArmServer, RtPriority
+
+SWITCH_INTERVAL_S = 0.0005  #: [s] the GIL is handed over at least this often (as the executor)
 
 DIAG_EVERY = 50  #: periods between diagnostics on `<prefix>/<arm>/ur` (10 Hz)
 MAX_LATE = 0.05  #: [s] behind schedule by more than this: re-anchor (never burst servoJ)
@@ -136,6 +143,21 @@ class PeriodClock:
 
 def serve(server: BridgeArmServer, diag_pub, stop: threading.Event) -> PeriodClock:
     """The bridge loop until `stop` is set."""
+    b = server.backend
+    prio = RtPriority().raise_()  # the loop thread and Zenoh's (docs/realtime.md)
+    print(f"bridge {server.arm}: {prio.note}", file=sys.stderr, flush=True)
+    gc.collect()
+    gc.freeze()  # the set-up's objects are never scanned again
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    try:
+        return _serve(server, diag_pub, stop)
+    finally:
+        sys.setswitchinterval(switch)
+        prio.restore()
+
+
+def _serve(server: BridgeArmServer, diag_pub, stop: threading.Event) -> PeriodClock:
     b = server.backend
     clock = PeriodClock(b)
     n = 0

@@ -32,6 +32,7 @@ from bridge_harness import (  # noqa: E402
 )
 
 from link import protocol as P  # noqa: E402
+from link.robot_side import RtPriority  # noqa: E402
 from planner.plan import read_plan, write_plan  # noqa: E402
 
 EVENT_STOP_S = 0.02  #: [s] stated: servoStop within one period of a violation / loss / stop;
@@ -148,8 +149,12 @@ def test_setpoints_stopping_for_20_ms_servostop_in_time(tmp_path):
     bridge = BridgeProcess("left", tmp_path, extra=["--gripper", "none"])
     c = None
     tries = []  # (t_last, max send gap, session)
+    # the stream stands for the executor, which runs SCHED_FIFO where permitted (as the
+    # bridge does): at normal priority it lost the CPU to the bridge for 10-40 ms in every try
+    prio = None
     try:
         c = RawClient([bridge.endpoint])
+        prio = RtPriority().raise_()
         c.declare_executor()
         dq = np.array([0.4 * 0.002, 0, 0, 0, 0, 0])
         for sid in range(201, 206):
@@ -161,6 +166,8 @@ def test_setpoints_stopping_for_20_ms_servostop_in_time(tmp_path):
             if tries[-1][1] < 0.01:
                 break
     finally:
+        if prio is not None:
+            prio.restore()
         if c is not None:
             c.close()
         log = bridge.call_log()

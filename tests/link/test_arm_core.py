@@ -8,7 +8,7 @@ import pytest
 from fake_arm import HOME
 
 from link import protocol as P
-from link.arm_core import ArmCore
+from link.arm_core import DRAIN_ABOVE, DRAIN_AFTER, HARD_BACKLOG_FACTOR, ArmCore
 
 DT = 0.001953125  # 1/512 s: exact in binary, so times add up without rounding
 TIMEOUT = 0.0625  # 32 * DT
@@ -301,20 +301,55 @@ def test_applied_log_keeps_what_went_to_the_backend(arm, clock):
     np.testing.assert_array_equal(core.applied[-1].q, arm.servoed()[-1])
 
 
+def _queue(core, seqs, dq):
+    for seq in seqs:
+        assert core.handle_servo(servo(seq, dq=dq))
+
+
 def test_realtime_backlog_policy_exact_superseded_counts(arm, clock):
-    """max_backlog 25: a backlog beyond 25 is cut to 25, then one extra is skipped per
-    period while more than two wait; newest-only (max_backlog 0) supersedes all but one."""
+    """max_backlog 25: a backlog beyond 25 is cut to 25 at once; a shorter one is applied in
+    order until more than DRAIN_ABOVE have waited for DRAIN_AFTER periods, then one extra is
+    skipped per period down to DRAIN_ABOVE; newest-only (max_backlog 0) supersedes all but one."""
     core = make(arm, clock, max_backlog=25)
-    for seq in range(1, 31):  # 30 queued after a hiccup
-        assert core.handle_servo(servo(seq, dq=1e-5))
+    _queue(core, range(1, 31), 1e-5)  # 30 queued after a hiccup
     assert core.take_realtime().seq == 6 and core.counters.superseded == 5
-    assert core.take_realtime().seq == 8 and core.counters.superseded == 6  # 24 -> skip one
-    while len(core._pending) > 2:
-        core.take_realtime()
-    n = core.counters.superseded
-    a, b = core.take_realtime(), core.take_realtime()  # two left: in order, none skipped
-    assert (a.seq, b.seq) == (29, 30) and core.counters.superseded == n
+    # the 24 left are applied in order, one per period: the backlog shrinks by itself and
+    # never stands above DRAIN_ABOVE for DRAIN_AFTER periods
+    seqs = [core.take_realtime().seq for _ in range(24)]
+    assert seqs == list(range(7, 31)) and core.counters.superseded == 5
+    # a standing backlog: the executor keeps sending one per period while 5 wait
+    core = make(arm, clock, max_backlog=25)
+    _queue(core, range(1, 6), 1e-5)
+    nxt, got = 6, []
+    for _ in range(DRAIN_AFTER + 10):
+        _queue(core, [nxt], 1e-5)
+        nxt += 1
+        got.append(core.take_realtime().seq)
+    # in order until 6 have waited at DRAIN_AFTER takes in a row, then one extra skipped per
+    # period until at most DRAIN_ABOVE wait at a take: 6, 5, 4, 3 (four skips), then 2
+    assert got[: DRAIN_AFTER - 1] == list(range(1, DRAIN_AFTER))
+    assert list(np.diff(got[DRAIN_AFTER - 2 : DRAIN_AFTER + 3])) == [2, 2, 2, 2]
+    assert np.all(np.diff(got[DRAIN_AFTER + 2 :]) == 1)
+    assert core.counters.superseded == 4 and len(core._pending) == DRAIN_ABOVE - 1
     newest = make(arm, clock, max_backlog=0)
     for seq in range(1, 11):
         newest.handle_servo(servo(seq, session=S2, dq=1e-5))
     assert newest.take_realtime().seq == 10 and newest.counters.superseded == 9
+
+
+def test_realtime_drain_never_steps_faster_than_the_speed_limit(arm, clock):
+    """A fast motion (each setpoint 0.6 * vmax * period from the last on joint 0) is drained
+    without a step beyond vmax * period: a skip would make it 1.2 *, so none is taken, even
+    for a cut beyond max_backlog; beyond HARD_BACKLOG_FACTOR * max_backlog it is cut anyway."""
+    lim = P.ur12e_limits()
+    fast = 0.6 * lim.vmax[0] * lim.period
+    core = make(arm, clock, max_backlog=25)
+    _queue(core, range(1, 41), fast)  # 40 queued: 15 beyond max_backlog
+    got = [core.take_realtime().seq for _ in range(40)]
+    assert got == list(range(1, 41)) and core.counters.superseded == 0
+    slow = make(arm, clock, max_backlog=25)  # the same backlog moving slowly: cut at once
+    _queue(slow, range(1, 41), 0.03 * lim.vmax[0] * lim.period)
+    assert slow.take_realtime().seq == 16 and slow.counters.superseded == 15
+    hard = make(arm, clock, max_backlog=2)
+    _queue(hard, range(1, HARD_BACKLOG_FACTOR * 2 + 8), fast)  # 7 beyond the hard limit
+    assert hard.take_realtime().seq == 8 and hard.counters.superseded == 7
