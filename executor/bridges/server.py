@@ -143,7 +143,6 @@ class PeriodClock:
 
 def serve(server: BridgeArmServer, diag_pub, stop: threading.Event) -> PeriodClock:
     """The bridge loop until `stop` is set."""
-    b = server.backend
     prio = RtPriority().raise_()  # the loop thread and Zenoh's (docs/realtime.md)
     print(f"bridge {server.arm}: {prio.note}", file=sys.stderr, flush=True)
     gc.collect()
