@@ -144,11 +144,14 @@ def test_each_trigger_servostops_in_time_and_no_servoj_follows(tmp_path):
 
 
 def test_setpoints_stopping_for_20_ms_servostop_in_time(tmp_path):
-    """The default 20 ms timeout over the wire. A try whose own stream stalled (this test
-    process descheduled for more than 10 ms on a loaded box) says nothing and is repeated."""
+    """The default 20 ms timeout over the wire, measured from the last setpoint of a stream
+    the bridge followed to its end. A try in which this test process itself stalled for more
+    than the timeout mid-stream (a loaded virtual machine stalls processes for 10-200 ms, at
+    any priority) lets the bridge hold before the stream's end: it says nothing about the
+    timeout and is repeated (up to 5 tries; one whose sends never paused 10 ms ends them)."""
     bridge = BridgeProcess("left", tmp_path, extra=["--gripper", "none"])
     c = None
-    tries = []  # (t_last, max send gap, session)
+    tries = []  # (first send, last send, max send gap, session)
     # the stream stands for the executor, which runs SCHED_FIFO where permitted (as the
     # bridge does): at normal priority it lost the CPU to the bridge for 10-40 ms in every try
     prio = None
@@ -162,8 +165,8 @@ def test_setpoints_stopping_for_20_ms_servostop_in_time(tmp_path):
             sends = []
             _, _, t_last = stream(c, "left", sid, q0, t0, 150, dq, sends=sends)
             _wait_hold(c, sid, P.Fault.SETPOINT_TIMEOUT, "timeout")
-            tries.append((t_last, float(np.max(np.diff(sends))), sid))
-            if tries[-1][1] < 0.01:
+            tries.append((sends[0], t_last, float(np.max(np.diff(sends))), sid))
+            if tries[-1][2] < 0.01:
                 break
     finally:
         if prio is not None:
@@ -172,11 +175,16 @@ def test_setpoints_stopping_for_20_ms_servostop_in_time(tmp_path):
             c.close()
         log = bridge.call_log()
         kill_tree([bridge])
-    t_last, gap, _ = tries[-1]
-    assert gap < 0.01, f"the test process stalled in every try: {tries}"
     stops = np.array(log.times("servoStop"))
+    # the bridge followed the stream to its end: no servoStop between its first and last send
+    followed = [tr for tr in tries if not ((stops > tr[0]) & (stops <= tr[1])).any()]
+    assert followed, f"the bridge held mid-stream in every try (the sender stalled): {tries}"
+    _, t_last, gap, sid = followed[-1]
     delay = stops[stops > t_last][0] - t_last
-    print(f"SETPOINT_TIMEOUT: servoStop {delay * 1000:.1f} ms after the last setpoint")
+    print(
+        f"SETPOINT_TIMEOUT: servoStop {delay * 1000:.1f} ms after the last setpoint "
+        f"(session {sid}, longest pause between sends {gap * 1000:.1f} ms)"
+    )
     assert TIMEOUT_S <= delay <= TIMEOUT_S + TIMEOUT_SLACK_S, f"{delay:.4f} s"
     t_sj = np.array(log.times("servoJ"))
     assert not ((t_sj > stops[stops > t_last][0]) & (t_sj < t_last + 1.0)).any()
