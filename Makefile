@@ -11,7 +11,7 @@ export PYTHONDONTWRITEBYTECODE := 1
 
 .DEFAULT_GOAL := help
 .PHONY: help install test lint format sim review snapshots twin-bench train-ik ik-bench \
-        train-grasp grasp-bench select-bench motion-bench exec-bench bench-table bench benchmarks calibration-bench clean
+        train-grasp grasp-bench select-bench motion-bench exec-bench bridge-bench bench-table bench benchmarks calibration-bench clean
 
 help: ## show this help
 	@grep -hE '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-14s %s\n", $$1, $$2}'
@@ -78,6 +78,9 @@ motion-bench: $(STAMP) ## motion on selection-approved tuples: success, Traj/bou
 exec-bench: $(STAMP) ## streaming jitter and latency over Zenoh -> results/exec_bench.*
 	$(PY) -m executor.bench
 
+bridge-bench: $(STAMP) ## the UR bridge's 500 Hz loop under the executor, on the ur_rtde fake, idle and with a CPU hog -> results/bridge_bench.*
+	$(PY) -m executor.bridge_bench
+
 bench-table: $(STAMP) ## the paper's configurations end to end on the 3 built-in tasks -> results/bench_builtin.*
 	$(PY) -m executor.paper_bench
 
@@ -88,7 +91,7 @@ bench: $(STAMP) ## every configuration over the 60-task suite, resumable (QUICK=
 calibration-bench: $(STAMP) ## registration and servo identification on the twin -> results/calibration_bench.*
 	$(PY) -m calibration.bench
 
-benchmarks: twin-bench ik-bench grasp-bench select-bench motion-bench exec-bench bench-table bench ## every benchmark above
+benchmarks: twin-bench ik-bench grasp-bench select-bench motion-bench exec-bench bridge-bench bench-table bench ## every benchmark above
 
 .PHONY: suite
 suite: $(STAMP) ## regenerate the 60-task suite (mjcf/tasks/suite), check it, render docs/suite.png

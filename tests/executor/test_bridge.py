@@ -21,6 +21,7 @@ from bridge_harness import (  # noqa: E402
 )
 from fake_robotiq import FakeRobotiq  # noqa: E402
 
+from executor.bridges.server import MAX_LATE  # noqa: E402
 from planner.plan import read_plan  # noqa: E402
 
 
@@ -72,8 +73,10 @@ def test_cup_handover_on_two_bridges_servoj_at_500hz_matching_the_plan(
         idx, skipped = match_plan(q, exp, max_skip=300)
         assert idx[-1] == len(exp) - 1, "the plan's last sample never reached servoJ"
         assert "clamped 0," in _stopped(err, arm), _stopped(err, arm)
-        # a drift-free 500 Hz schedule: a late period is caught up, none is ever added
-        assert len(t) - 1 <= (t[-1] - t[0]) / 0.002 + 1, f"{arm}: servoJ faster than 500 Hz"
+        # a drift-free 500 Hz schedule: a late period is caught up (at most MAX_LATE behind,
+        # else re-anchored), none is ever added
+        span = t[-1] - t[0] + MAX_LATE
+        assert len(t) - 1 <= span / 0.002 + 1, f"{arm}: servoJ faster than 500 Hz"
         # the rate and the samples superseded depend on the host's stalls: figures, not limits
         print(
             f"{arm}: {len(t)} servoJ over {t[-1] - t[0]:.2f} s = {rate:.1f} Hz; "

@@ -115,7 +115,10 @@ def expected_commands(plan, arm: str) -> np.ndarray:
     for ph in plan.phases:
         if ph.is_motion and arm in ph.arms:
             out.extend(np.asarray(ph.q[arm][1:], float))
-    return np.array(out)
+    out = np.array(out)
+    # a servoJ target cannot tell repeated samples apart (an arm that waits inside a motion
+    # phase): keep the first of each run of equal samples
+    return out[np.r_[True, np.any(np.diff(out, axis=0) != 0, axis=1)]]
 
 
 def match_plan(servo_q: np.ndarray, expected: np.ndarray, tol: float = 1e-9, max_skip=60):
