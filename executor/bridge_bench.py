@@ -177,10 +177,11 @@ def _markdown(doc: dict) -> str:
         out += [f"- {'hog' if r['hog'] else 'idle'}: {r['reason']}" for r in fails]
     out += [
         "",
-        "superseded: distinct plan samples the bridge never sent to servoJ because it drained "
-        "a backlog after a stall (link.arm_core.ArmCore.take_realtime: only a standing "
-        "backlog, within the joint speed limit); off-plan targets: servoJ targets that are no plan sample "
-        "(the speed clamp cut a jump). CPU stolen: the hypervisor's steal time on all CPUs "
+        "superseded: distinct plan samples the bridge never sent to servoJ because it "
+        "drained a backlog after a stall (link.arm_core.ArmCore.take_realtime: only a "
+        "standing backlog, within the joint speed limit); off-plan targets: servoJ targets "
+        "that are no plan sample (the speed clamp cut a jump). CPU stolen: the hypervisor's "
+        "steal time on all CPUs "
         "during the run, per second of it.",
         "",
     ]
