@@ -152,8 +152,12 @@ class SceneSelection:
         self._no_contact = [REASONS.index(r) for r in ("miss", "too_wide")]
         # the method's fatal label reasons, and a pad contact under the labels' min_ca (10 %
         # of a pad face): centred and raised proposals can end on a sliver of the object,
-        # which the twin's physics drops (t_brick: a 2 % pick contact lost the brick)
-        self.fatal = [*selector.fatal, REASONS.index("contact_area")]
+        # which the twin's physics drops (t_brick: a 2 % pick contact lost the brick); and a
+        # pad that has to sweep through material to reach its contact (`sweep`): it meets
+        # that material first and shoves the object (t_brick seed 0: a pad closing on the
+        # stem met the bar's corner with 75 N, the brick turned in the hand and the closed
+        # fingers were then where the receiving gripper came in at the handover)
+        self.fatal = [*selector.fatal, REASONS.index("contact_area"), REASONS.index("sweep")]
         self.sdf = build_screen_sdf(per.P_scene, lo, hi, voxel=0.02)
         # exact distances to the primitive fixtures for the closed fingers (mm matter there)
         task = self.ctx.scene.task
