@@ -187,10 +187,18 @@ def _exit_with_parent(parent: int, period_s: float = 1.0) -> None:
 
 
 def _pool(workers: int) -> ProcessPoolExecutor:
+    """One run per worker process: OMPL seeds each planner's random generator from a
+    per-process sequence (planner.motion.paths), so a process's earlier plans change the
+    paths of its later ones; a fresh process per run makes each run's motion a function of
+    the run alone (suite_medium_13 planned alone, twice: the same paths; after cup in the
+    same process: different ones)."""
     import multiprocessing as mp
 
     return ProcessPoolExecutor(
-        workers, mp_context=mp.get_context("spawn"), initializer=_init_worker
+        workers,
+        mp_context=mp.get_context("spawn"),
+        initializer=_init_worker,
+        max_tasks_per_child=1,
     )
 
 
@@ -250,7 +258,7 @@ def run_ray(todo: list[Run], address: str | None, done, fn=run_task, pairs=None,
         raise SystemExit("error: --ray needs Ray: pip install -e '.[cluster]'") from None
     if not ray.is_initialized():
         ray.init(address=address, **init)
-    remote = ray.remote(num_cpus=1, max_retries=0)(fn)
+    remote = ray.remote(num_cpus=1, max_retries=0, max_calls=1)(fn)  # fresh process: _pool
     refs = {remote.remote(*r, pairs): r for r in todo}
     pending = list(refs)
     while pending:
