@@ -201,3 +201,16 @@ def test_workers_exit_when_the_sweep_is_killed(tmp_path):
     for k in alive:  # leave nothing behind either way
         os.kill(k, signal.SIGKILL)
     assert not alive, f"workers {alive} outlived the sweep"
+
+
+def test_each_run_gets_a_fresh_worker_process():
+    """OMPL's random sequence is per process: a worker reused across runs would plan a run
+    differently depending on the runs before it. Three runs on one worker: three processes."""
+    from executor.suite_bench import _pool
+
+    pool = _pool(1)
+    try:
+        pids = [pool.submit(os.getpid).result(timeout=120) for _ in range(3)]
+    finally:
+        pool.shutdown()
+    assert len(set(pids)) == 3 and os.getpid() not in pids, pids
