@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from executor.bench import Hog, builtin_plan, stolen_s
+from executor.bench import PLAN_CACHE, Hog, builtin_plan, stolen_s
 from executor.sim import REPO
 from twin.cell import ARMS
 from twin.files import machine, write_results
@@ -200,9 +200,7 @@ def main(argv=None) -> int:
         print("error: --runs must be >= 1", file=sys.stderr)
         return 2
     plan = builtin_plan("cup", log=_log)
-    from executor.bench import PLAN_CACHE
-
-    plan_path = PLAN_CACHE / "cup" / "plan.json"
+    plan_path = PLAN_CACHE / "cup" / "plan.json"  # where builtin_plan keeps it
     doc = {
         "command": " ".join(["python -m executor.bridge_bench", *(argv or sys.argv[1:])]),
         "date": dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),

@@ -37,12 +37,11 @@ import numpy as np
 
 from executor.link import RobotLink
 from link import protocol as P
-from link.robot_side import Pacer, RtPriority
+from link.robot_side import Pacer, RealtimeMode
 from planner.plan import Plan
 
 DT = P.PERIOD_S
 RING = 1024  #: setpoints kept per arm for the tracking check (2 s; a state is never older)
-SWITCH_INTERVAL_S = 0.0005  #: [s] realtime: the GIL is handed over at least this often
 #: [s] realtime: after the stream's own loop woke more than STALL_S late (this process was
 #: descheduled: a busy or virtualised machine), a state that looks older than the limit is
 #: judged only once the receive path had up to RECEIVE_GRACE_S to deliver what arrived
@@ -342,33 +341,6 @@ class _Stream:
                 self.link.send_servo(a, k, t, self.q_cmd[a], np.zeros(6), end=True)
 
 
-class _RealtimeMode:
-    """What the process looks like while it streams realtime: priority raised where
-    permitted, garbage collector frozen and disabled, a short GIL switch interval."""
-
-    def __init__(self, priority: bool):
-        self.prio = RtPriority() if priority else None
-        self.switch = sys.getswitchinterval()
-
-    def enter(self) -> str:
-        note = "realtime priority: off"
-        if self.prio is not None:
-            note = self.prio.raise_().note
-        _progress(f"  {note}")
-        gc.collect()
-        gc.freeze()  # the set-up's objects are never scanned again
-        gc.disable()
-        sys.setswitchinterval(SWITCH_INTERVAL_S)
-        return note
-
-    def leave(self) -> None:
-        sys.setswitchinterval(self.switch)
-        gc.enable()
-        gc.unfreeze()
-        if self.prio is not None:
-            self.prio.restore()
-
-
 def _snapshot_names(plan: Plan) -> dict[int, str]:
     """Phase index -> snapshot name: pick (first grip), handover (a grip by the other arm
     while the first still holds), place (last release)."""
@@ -413,10 +385,11 @@ def execute(plan: Plan, link: RobotLink, cfg: ExecConfig | None = None, recorder
     snaps = _snapshot_names(plan)
     if recorder is not None:
         recorder.begin(st)
-    rt = None if lockstep else _RealtimeMode(cfg.rt_priority)
+    rt = None if lockstep else RealtimeMode(cfg.rt_priority)
     try:
         if rt is not None:
             res.priority = rt.enter()
+            _progress(f"  {res.priority}")
             st.pacer = Pacer(DT, max_late=10**9, clock=st.clock)  # starts after the set-up
         for i, ph in enumerate(plan.phases):
             st.phase_i = i

@@ -396,13 +396,13 @@ class ArmCore:
         up after a scheduling hiccup applies the queued setpoints nearly in order).
 
         Draining skips queued setpoints: one extra per period once more than DRAIN_ABOVE have
-        waited at DRAIN_AFTER periods in a row, this one included (a standing backlog, not a passing
-        burst: a burst after the executor stalled is applied in order, and the queue it leaves
-        is a jitter buffer for the next stall), and at once down to max_backlog when more
-        wait. A skip is taken only while the step from the last applied setpoint to the one
-        taken stays within the joint speed limit (vmax * period, what a servo can follow and
-        what the bridge clamps to), so every applied setpoint is one the executor sent and none
-        needs clamping; a fast motion drains more slowly. Beyond HARD_BACKLOG_FACTOR *
+        waited at DRAIN_AFTER periods in a row, this one included (a standing backlog, not a
+        passing burst: a burst after the executor stalled is applied in order, and the queue
+        it leaves is a jitter buffer for the next stall), and at once down to max_backlog when
+        more wait. A skip is taken only while the step from the last applied setpoint to the
+        one taken stays within `Limits.period_step` (what a servo can follow and what the
+        bridge clamps to), so every applied setpoint is one the executor sent and none needs
+        clamping; a fast motion drains more slowly. Beyond HARD_BACKLOG_FACTOR *
         max_backlog (a long stall) the backlog is cut to that regardless, and the jump is left
         to the robot side's clamp."""
         if self.max_backlog <= 0:
@@ -424,7 +424,7 @@ class ArmCore:
                 ref = self._drain_ref
                 # from the last setpoint taken in this session, else from the measured q
                 q_ref = ref[1] if ref is not None and ref[0] == pend[0].session else self._q_meas
-                reach = self.limits.vmax * self.limits.period * (1 + 1e-9) + 1e-12
+                reach = self.limits.period_step()
                 for k in range(1, want + 1):  # pend[k] would be applied after skipping k
                     if np.any(np.abs(pend[k].q - q_ref) > reach):
                         break

@@ -153,6 +153,11 @@ class Limits:
     step_tol: float = 1e-4  #: [rad]
     start_tol: float = 0.02  #: [rad] first setpoint of a session vs the measured q
 
+    def period_step(self) -> np.ndarray:
+        """(6,) [rad] the farthest a servo target moves in one period, vmax * period (with
+        rounding slack): what a servo follows; the bridge clamps to it, a drain keeps to it."""
+        return self.vmax * self.period * (1 + 1e-9) + 1e-12
+
     def to_json(self) -> dict:
         return {
             "q_min": self.q_min.tolist(),

@@ -13,7 +13,9 @@ and `publish`. Time comes from the injected `clock` (default `time.monotonic`).
 
 from __future__ import annotations
 
+import gc
 import os
+import sys
 import threading
 import time
 
@@ -282,3 +284,37 @@ def run_realtime(servers: list[ArmServer], step, stop: threading.Event, period=P
             s.publish()
         pacer.wait()
     return pacer
+
+
+SWITCH_INTERVAL_S = 0.0005  #: [s] realtime: the GIL is handed over at least this often
+
+
+class RealtimeMode:
+    """What a process looks like while its 500 Hz loop runs (the executor streaming, the UR
+    bridge): priority raised where permitted (`RtPriority`, if `priority`), the set-up's
+    objects frozen out of the garbage collector, the collector disabled (if `disable_gc`:
+    the caller collects young objects where it has time), a short GIL switch interval.
+    `enter()` returns RtPriority's one-line note; `leave()` undoes it all."""
+
+    def __init__(self, priority: bool = True, disable_gc: bool = True):
+        self.prio = RtPriority() if priority else None
+        self.disable_gc = disable_gc
+        self.switch = sys.getswitchinterval()
+
+    def enter(self) -> str:
+        note = "realtime priority: off"
+        if self.prio is not None:
+            note = self.prio.raise_().note
+        gc.collect()
+        gc.freeze()  # the set-up's objects are never scanned again
+        if self.disable_gc:
+            gc.disable()
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
+        return note
+
+    def leave(self) -> None:
+        sys.setswitchinterval(self.switch)
+        gc.enable()
+        gc.unfreeze()
+        if self.prio is not None:
+            self.prio.restore()

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
-import gc
 import json
 import sys
 import threading
@@ -31,9 +30,7 @@ import time
 import numpy as np
 
 from link import protocol as P
-from link.robot_side import ArmServer, RtPriority
-
-SWITCH_INTERVAL_S = 0.0005  #: [s] the GIL is handed over at least this often (as the executor)
+from link.robot_side import ArmServer, RealtimeMode
 
 DIAG_EVERY = 50  #: periods between diagnostics on `<prefix>/<arm>/ur` (10 Hz)
 MAX_LATE = 0.05  #: [s] behind schedule by more than this: re-anchor (never burst servoJ)
@@ -59,7 +56,7 @@ class BridgeArmServer(ArmServer):
     # --- loop thread ------------------------------------------------------------------------
     def _clamp(self, q: np.ndarray) -> np.ndarray:
         prev = self._q_meas if self._target is None else self._target
-        step = self.limits.vmax * self.limits.period * (1 + 1e-9) + 1e-12
+        step = self.limits.period_step()
         d = q - prev
         if np.all(np.abs(d) <= step):
             return q
@@ -143,17 +140,12 @@ class PeriodClock:
 
 def serve(server: BridgeArmServer, diag_pub, stop: threading.Event) -> PeriodClock:
     """The bridge loop until `stop` is set."""
-    prio = RtPriority().raise_()  # the loop thread and Zenoh's (docs/realtime.md)
-    print(f"bridge {server.arm}: {prio.note}", file=sys.stderr, flush=True)
-    gc.collect()
-    gc.freeze()  # the set-up's objects are never scanned again
-    switch = sys.getswitchinterval()
-    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    rt = RealtimeMode(disable_gc=False)  # long-running: the collector stays on
+    print(f"bridge {server.arm}: {rt.enter()}", file=sys.stderr, flush=True)
     try:
         return _serve(server, diag_pub, stop)
     finally:
-        sys.setswitchinterval(switch)
-        prio.restore()
+        rt.leave()
 
 
 def _serve(server: BridgeArmServer, diag_pub, stop: threading.Event) -> PeriodClock:
