@@ -145,7 +145,8 @@ def _acl_round(robot_cfg, exec_cfg, view_cfg, endpoint):
         time.sleep(0.2)
         _stream(e, 50, q, 7)
         deadline = time.monotonic() + 5
-        while robot.server.counters.applied == 0 and time.monotonic() < deadline:
+        # every sent setpoint is in flight when _stream returns: wait for all of them
+        while robot.server.counters.received < 50 and time.monotonic() < deadline:
             time.sleep(0.01)
         assert robot.server.executor_alive and robot.server.session_id == 7
         assert c.received == 50 and c.applied > 0
