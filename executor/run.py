@@ -10,8 +10,8 @@
 4. runs gripper phases: sends the command, keeps streaming hold setpoints, waits until the
    gripper reports done (and, for a grip, an object held);
 5. aborts on a vanished robot, a state older than `cfg.stale_s` (realtime, after a stall of
-   this process's own loop: judged once the receive path had RECEIVE_GRACE_S to deliver what
-   arrived meanwhile), a robot fault, a tracking error over `cfg.track_err_max`, a dropped
+   this process's own loop or its realtime set-up: judged once the receive path had
+   RECEIVE_GRACE_S to deliver what arrived meanwhile), a robot fault, a tracking error over `cfg.track_err_max`, a dropped
    object or a gripper timeout, and then sends a final hold setpoint (the robots also hold
    when the executor's token goes).
 
@@ -47,6 +47,9 @@ RING = 1024  #: setpoints kept per arm for the tracking check (2 s; a state is n
 #: judged only once the receive path had up to RECEIVE_GRACE_S to deliver what arrived
 #: meanwhile. The states queued behind the stall are not old; without the grace a 60 ms stall
 #: of the executor itself read as "state of 'left' is 65 ms old" while the twin was fine.
+#: The same holds for the first check after the realtime set-up (`RealtimeMode.enter`: a
+#: full collection that held the GIL; before this, 2 of 3 realtime `make sim` runs on a busy
+#: host aborted at once with "state of 'right' is 214-366 ms old").
 #: A robot that really went silent is still stale after the grace (at most 5 ms later).
 STALL_S = 2 * P.PERIOD_S
 RECEIVE_GRACE_S = 0.005
@@ -175,6 +178,7 @@ class _Stream:
         self.pacer = None if lockstep else Pacer(DT, max_late=10**9, clock=clock)
         self.late_now = 0.0  #: [s] realtime: how late this period's wait returned
         self.stall_graces = 0  #: realtime: stale-looking states re-judged after a stall
+        self.paused_s = 0.0  #: [s] realtime: this process's own pause before the next check
         n = int(plan.duration / DT) + 4096
         self.lateness, self.ages, self.errs = Series(n), Series(n), Series(n)
         self._d = np.zeros(6)  # scratch for the tracking error
@@ -202,7 +206,7 @@ class _Stream:
             if not L.alive:
                 raise Abort(f"robot '{a}' vanished (liveliness {self.link.prefix}/{a}/alive lost)")
             age = now - L.state_wall
-            if age > self.stale_s and self.late_now > STALL_S:
+            if age > self.stale_s and max(self.late_now, self.paused_s) > STALL_S:
                 age = self._receive_after_stall(L, now) - L.state_wall
             worst_age = max(worst_age, age)
             if age > self.stale_s:
@@ -235,6 +239,7 @@ class _Stream:
             if self.held[a] and not s.gripper_flags & P.GripperFlag.HELD:
                 self.dropped = True
                 raise Abort(f"object dropped by '{a}' (gripper no longer holds it)")
+        self.paused_s = 0.0
         self.ages.add(worst_age)
         self.errs.add(worst_err)
 
@@ -388,9 +393,13 @@ def execute(plan: Plan, link: RobotLink, cfg: ExecConfig | None = None, recorder
     rt = None if lockstep else RealtimeMode(cfg.rt_priority)
     try:
         if rt is not None:
+            t_setup = st.clock()
             res.priority = rt.enter()
             _progress(f"  {res.priority}")
             st.pacer = Pacer(DT, max_late=10**9, clock=st.clock)  # starts after the set-up
+            # the set-up (a full collection holds the GIL for up to a few 100 ms on a busy
+            # machine) paused the receive path too: the first check gives it the grace
+            st.paused_s = st.clock() - t_setup
         for i, ph in enumerate(plan.phases):
             st.phase_i = i
             if ph.is_motion:

@@ -203,6 +203,28 @@ def test_a_silent_robot_is_still_stale_after_the_grace_and_without_a_stall_at_on
     assert link2.waits == [] and st2.stall_graces == 0
 
 
+def test_the_first_check_after_the_realtime_set_up_gives_the_receive_path_its_grace():
+    from executor.run import RECEIVE_GRACE_S, Abort
+
+    c = FakeClock(100.0)
+    link = _StaleLink(c, state_wall=100.0 - 0.300, deliver_after=0.0002)
+    st = _stream(link, c)
+    st.late_now = 0.0  # the pacer was made after the set-up: its first wait is on time
+    st.paused_s = 0.300  # but the set-up held this process (and its receive path) 300 ms
+    st.check()
+    assert link.waits == [RECEIVE_GRACE_S] and st.stall_graces == 1 and st.paused_s == 0.0
+    link.arms["left"].state_wall = c() - 0.051  # later, on time, a quiet robot: at once
+    with pytest.raises(Abort, match=r"state of 'left' is 51 ms old"):
+        st.check()
+    assert link.waits == [RECEIVE_GRACE_S]
+    c2 = FakeClock(100.0)
+    link2 = _StaleLink(c2, state_wall=100.0 - 0.300, deliver_after=None)  # frozen at start
+    st2 = _stream(link2, c2)
+    st2.paused_s = 0.300
+    with pytest.raises(Abort, match=r"state of 'left' is 305 ms old"):
+        st2.check()
+
+
 def test_stolen_cpu_time_is_the_steal_column_of_proc_stat(tmp_path):
     import os
 
