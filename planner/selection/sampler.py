@@ -71,6 +71,12 @@ class SceneConfig:
     #: pads on a sliver of the cup); with 12 no suite task more was feasible, and turning
     #: every proposal lost 4 of 35 executions (other tuples on easy tasks)
     rolls: int = 1
+    #: a starved use's batch also gets this many geometric grasps (antipodal candidates on
+    #: the object's surface, planner.grasp.labels.antipodal_candidates) beside the prior's
+    #: proposals, through the same centring, screen, discriminator, labels and exact checks
+    #: (0: off): the prior, trained on its object families, rarely proposes the one narrow
+    #: way in that a cubby or a ceiling leaves
+    geometric: int = 1000
     #: once the places are starved (none feasible after a batch), a place without a free
     #: pre-place and retreat is accepted when its place pose is free holding and released
     #: (TupleFilter.place_check direct): the motion plans the move to the place itself and
@@ -108,10 +114,10 @@ class SceneConfig:
             raise ValueError(f"roles must be one of {', '.join(ROLE_POLICIES)}, got '{self.roles}'")
         if min(self.proposals, self.keep, self.handovers, self.max_batches,
                self.feasible_batches, self.starved_boost, self.starved_proposals,
-               self.rolls) < 1:  # fmt: skip
+               self.rolls) < 1 or self.geometric < 0:  # fmt: skip
             raise ValueError(
                 "proposals, keep, handovers, max_batches, feasible_batches, the starved boosts "
-                "and rolls must be >= 1"
+                "and rolls must be >= 1, geometric >= 0"
             )
         if not 0.0 <= self.w_conf <= 1.0 or self.starved_boost < 1:
             raise ValueError("0 <= w_conf <= 1 and starved_boost >= 1 are required")

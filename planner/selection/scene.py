@@ -41,6 +41,7 @@ import torch
 
 from planner.kinematics.fk import fk_dh_frames_torch
 from planner.motion.sequence import pre_poses
+from planner.grasp.labels import REASONS
 from planner.selection.energies import (
     EnergyParams,
     KeyPoseBatch,
@@ -71,6 +72,10 @@ FINGER_MARGIN = 0.002
 #: [m] the two grippers closed on the object must keep this apart (the exact checker's
 #: robot clearance) for a pick / place pair to be paired
 GRIPPER_GAP = 0.003
+#: [deg] the geometric candidates' closing axes within this of the surface normal (under the
+#: max_pad_tilt_deg the labels allow: at 20 deg, 89 of 2000 on a cup passed the labels and the
+#: tilt, at 8 deg 260)
+GEOMETRIC_CONE_DEG = 8.0
 
 
 def _np64(T: torch.Tensor) -> np.ndarray:
@@ -306,6 +311,24 @@ class SceneSelection:
             stats = {"resampled": sum(p.resampled for p in pops),
                      "degenerate": sum(p.degenerate for p in pops)}  # fmt: skip
         return x, stats
+
+    def add_geometric(self, G64, rows, starved, n, seed, counts):
+        """The batch's object-frame grasps G64 with n antipodal candidates appended per
+        starved use (rows: use -> its rows in G64, extended). -> (G64, rows)"""
+        from planner.grasp.labels import antipodal_candidates
+
+        rng = np.random.default_rng([int(seed), 1])
+        parts, rows = [G64], dict(rows)
+        at = len(G64)
+        for u in USES:
+            if not starved[u]:
+                continue
+            Gg = antipodal_candidates(self.s.labeler.obj, n, rng, cone_deg=GEOMETRIC_CONE_DEG)
+            parts.append(Gg)
+            rows[u] = np.concatenate([rows[u], at + np.arange(len(Gg))])
+            at += len(Gg)
+            counts[f"{u}_geometric"] += len(Gg)
+        return np.concatenate(parts), rows
 
     def centre(self, G: np.ndarray) -> tuple[np.ndarray, int]:
         """Grasps G (n, 4, 4, object frame) moved along their closing axis so the object's
@@ -639,6 +662,10 @@ class SceneSelection:
             G = s.prior.to_pose(x, s.sampler.feats).detach()
             G64 = _np64(G)
             rows = {"pick": np.arange(sizes[0]), "place": sizes[0] + np.arange(sizes[1])}
+            if sc.geometric and any(starved.values()):
+                G64, rows = self.add_geometric(G64, rows, starved, sc.geometric,
+                                               cfg.seed * 7919 + b, counts)  # fmt: skip
+            geo = np.arange(len(G64)) >= len(x)  # the geometric candidates' rows
             for u in USES:
                 G64[rows[u]], n_c = self.centre(G64[rows[u]])
                 if starved[u]:  # turned only where nothing was feasible: measured on 35
@@ -673,14 +700,25 @@ class SceneSelection:
                 conf[allc] = s.disc.score(P_obj, G[allc].numpy().astype(np.float32), seed=cfg.seed)
             good = np.zeros(len(G64), bool)
             for u in USES:
-                c = cand[u][conf[cand[u]] >= cfg.min_confidence]
-                counts[f"{u}_grasp"] += len(cand[u]) - len(c)
-                c = c[np.argsort(-conf[c], kind="stable")][: 2 * sc.keep * boost[u]]
+                # the prior's proposals: the discriminator's floor, the most confident first;
+                # the geometric candidates: the clearest first, and every label must pass
+                # (the discriminator, trained on the prior's grasps, scores them low)
+                cu, n_top = cand[u], 2 * sc.keep * boost[u]
+                c = cu[~geo[cu] & (conf[cu] >= cfg.min_confidence)]
+                n_low = int((~geo[cu]).sum()) - len(c)
+                counts[f"{u}_grasp"] += n_low
+                counts[f"{u}_grasp_confidence"] += n_low
+                c = c[np.argsort(-conf[c], kind="stable")][:n_top]
+                c = np.concatenate([c, cu[geo[cu]][:n_top]])
                 if len(c):
                     lab = s.labeler.label(G64[c])
                     tilt = np.degrees(np.arccos(np.clip(lab.cos_cone, -1.0, 1.0)))
-                    g = ~np.isin(lab.reason, self.fatal) & (tilt <= cfg.max_pad_tilt_deg)
+                    bad = np.where(geo[c], lab.reason != 0, np.isin(lab.reason, self.fatal))
+                    g = ~bad & (tilt <= cfg.max_pad_tilt_deg)
                     counts[f"{u}_grasp"] += int((~g).sum())
+                    counts[f"{u}_grasp_tilt"] += int((tilt > cfg.max_pad_tilt_deg).sum())
+                    for r in np.unique(lab.reason[bad]):
+                        counts[f"{u}_grasp_{REASONS[r]}"] += int((lab.reason == r).sum())
                     good[c[g]] = True
             t3 = self.clock()
             timing["quality_s"] += t3 - t2
