@@ -333,47 +333,6 @@ class SequencePlanner:
         self.blocked[name] = self._first_contact(free, tr.q)
         return None
 
-    def home_or_back(self, arm: str, name: str) -> Trajectory:
-        """arm's free move home; when OMPL finds none (a gripper deep in a niche or a shelf:
-        suite_hard_11, suite_medium_17), the way it came, reversed: its joint path since it
-        left home (every sample of its phases), shortened (paths.shortcut) and checked in
-        the context now (the object left at the place, the other arm home)."""
-        try:
-            return self.move(arm, self.scene.cell.home(arm), name)
-        except MotionError as e:
-            err = e
-        from planner.motion.paths import segment_free, shortcut
-        from planner.motion.timing import dedupe
-
-        Q = [ph.q[arm] for ph in self.phases if ph.is_motion and arm in ph.arms]
-        if not Q:
-            raise err
-        W = dedupe(np.concatenate([*Q, [self.scene.cell.home(arm)]])[::-1])
-        W = np.vstack([self.q[arm], W]) if np.abs(W[0] - self.q[arm]).max() > 1e-9 else W
-        free, free_many = self._checks(arm)
-        res = self.cfg.check_resolution
-
-        def seg(a, b):
-            return segment_free(free, a, b, res, valid_many=free_many)
-
-        # the samples are 2 ms apart: every 25th (each segment checked densely: all were
-        # free in their own context, the object in the hand), then shortened
-        sub = np.vstack([W[::25], W[-1:]])
-        if not all(seg(a, b) for a, b in zip(sub[:-1], sub[1:], strict=True)):
-            raise err
-        P = shortcut(sub, seg, iters=self.cfg.shortcut_iters)
-        for how, tr in (("smoothed", None), ("corners", None)):
-            try:
-                tr = (self._time(P, name) if how == "smoothed"
-                      else time_stops(P, self.vmax, self.amax, self.jmax))  # fmt: skip
-            except MotionError:
-                continue
-            if free_many(tr.q, pre=how == "smoothed"):
-                self.planners[name] = f"the way in, reversed ({how}, {len(P)} waypoints)"
-                self.failed_segment = None
-                return tr
-        raise err
-
     def _first_contact(self, free, Q) -> str:
         """What blocked the last failed dense check: a contact at its first colliding sample
         found (diagnostics)."""
@@ -854,7 +813,9 @@ class SequencePlanner:
         keys["pl"] = {R: self.q[R].copy()}
         self.release(R, f"{R} release (place)", stage="place")
         self.retreat(R, pp["place"], pp["pl_retreat"], f"{R} retreat")
-        self._add_motion("move", f"{R} -> home", {R: self.home_or_back(R, "R home")})
+        self._add_motion(
+            "move", f"{R} -> home", {R: self.move(R, self.scene.cell.home(R), "R home")}
+        )
         st1 = dict(self.checker.stats) | {f"sphere_{k}": v for k, v in self.pre.stats.items()}
         checks = {k: st1[k] - st0.get(k, 0) for k in st1}
         return MotionResult(

@@ -39,9 +39,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import torch
 
+from planner.grasp.labels import REASONS
 from planner.kinematics.fk import fk_dh_frames_torch
 from planner.motion.sequence import pre_poses
-from planner.grasp.labels import REASONS
 from planner.selection.energies import (
     EnergyParams,
     KeyPoseBatch,
@@ -57,6 +57,18 @@ from planner.selection.sdf import build_screen_sdf
 from twin.gripper import gripper_geometry
 
 USES = ("pick", "place")
+#: why a screened grasp was not good enough (counts `<use>_grasp_<key>`), for the reason line
+GRASP_FAULTS = {
+    "confidence": "have low confidence",
+    "miss": "miss the object",
+    "too_wide": "do not fit the gripper stroke",
+    "sweep": "sweep a pad through the object",
+    "friction": "slip (outside the friction cone)",
+    "contact_area": "touch it with a sliver of a pad",
+    "off_centre": "push it off centre",
+    "collision": "put the gripper into it",
+    "tilt": "meet its faces tilted",
+}
 #: coarse arm-link spheres: radius [m] on DH frames 2..5 (elbow, wrist 1-3) and midpoints
 LINK_RADIUS = 0.045
 #: [m] clearance the proposals are steered to keep from the scene SDF
@@ -716,9 +728,9 @@ class SceneSelection:
                     bad = np.where(geo[c], lab.reason != 0, np.isin(lab.reason, self.fatal))
                     g = ~bad & (tilt <= cfg.max_pad_tilt_deg)
                     counts[f"{u}_grasp"] += int((~g).sum())
-                    counts[f"{u}_grasp_tilt"] += int((tilt > cfg.max_pad_tilt_deg).sum())
+                    counts[f"{u}_grasp_tilt"] += int((~bad & (tilt > cfg.max_pad_tilt_deg)).sum())
                     for r in np.unique(lab.reason[bad]):
-                        counts[f"{u}_grasp_{REASONS[r]}"] += int((lab.reason == r).sum())
+                        counts[f"{u}_grasp_{REASONS[r]}"] += int(((lab.reason == r) & bad).sum())
                     good[c[g]] = True
             t3 = self.clock()
             timing["quality_s"] += t3 - t2
@@ -930,6 +942,8 @@ class SceneSelection:
             kind, _, geom = k.partition(": ")
             if kind == "robot-robot":
                 names["the other arm"] += v
+            elif kind == "robot-object":  # the gripper into the object it is to grasp
+                names["the object itself"] += v
             elif not geom.startswith(("left/", "right/")):
                 names[geom] += v
         return ", ".join(n for n, _ in names.most_common(3))
@@ -963,20 +977,27 @@ class SceneSelection:
                 counts[f"{u}_{a}_{pre}_collision"] + counts[f"{u}_{a}_{pre}_pre"] for a in arms
             )
             if grasp and (grasp >= rest - ik or exact == 0):
+                why = sorted(((counts[f"{u}_grasp_{k}"], v) for k, v in GRASP_FAULTS.items()
+                              if counts[f"{u}_grasp_{k}"]), reverse=True)  # fmt: skip
+                why = ", ".join(f"{c} {v}" for c, v in why[:4]) or "poor grasps"
                 return (
-                    f"no {u} grasp is good enough: the {grasp} most clear of the scene "
-                    f"(of {n} proposed) miss the object, do not fit the gripper stroke, "
-                    f"meet its faces tilted or have low confidence; check the object's size "
-                    f"and what is around the {what}"
+                    f"no {u} grasp is good enough: of the {grasp} most clear of the scene "
+                    f"(of {n} proposed), {why}; check the object's size and what is around "
+                    f"the {what}"
                 )
             blockers = self._blockers(pre) or "the table or fixtures"
+            around = ", ".join(b for b in blockers.split(", ") if b != "the object itself")
             link = min(counts[f"{u}_{a}_link"] for a in arms)
             return (
                 f"the {u} is blocked on every side by {blockers}: of {n} {u} grasps "
                 f"proposed, {sdf} collide with the scene and {link} with the arm in the "
                 f"screen, {ik} are out of reach, {grasp} are poor grasps, and all {exact} "
-                f"checked exactly collide (gripper, arm or approach); move the {what} away "
-                f"from {blockers} or give the gripper room"
+                f"checked exactly collide (gripper, arm or approach); "
+                + (
+                    f"move the {what} away from {around} or give the gripper room"
+                    if around
+                    else "check the object's size and shape against the gripper's"
+                )
             )
         stages = {k: v for k, v in sel.lost.items() if v}
         worst = max(stages, key=stages.get) if stages else "none"

@@ -2,6 +2,7 @@
 the filter, and the failure reason of an unreachable task."""
 
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ from planner.selection.resample import (
 from planner.selection.scene import SceneSelection
 
 #: a small scene selection: few proposals, one batch
+SUITE = Path(__file__).resolve().parents[3] / "mjcf" / "tasks" / "suite"
 SMALL = SceneConfig(proposals=96, keep=12, handovers=4, max_batches=1)
 
 
@@ -247,10 +249,12 @@ def test_further_batches_until_the_cf_target_or_the_time_budget(cup):
     )
     assert busy.screen["batches"] == 3 and busy.cf == frozen.cf
 
-    # with nothing feasible (no grasp reaches a confidence floor above 1) the budget does
-    # not stop the search, max_time_s does
+    # with nothing feasible (no grasp reaches a confidence floor above 1, and no geometric
+    # candidates, which the labels gate instead) the budget does not stop the search,
+    # max_time_s does
     def none(clock, **kw):
-        sc = SceneConfig(proposals=32, keep=2, max_batches=3, time_budget_s=5.0, **kw)
+        sc = SceneConfig(proposals=32, keep=2, max_batches=3, time_budget_s=5.0, geometric=0,
+                         **kw)  # fmt: skip
         return SceneSelection(cup, clock=clock).run(
             SamplerConfig(mode=SCENE, seed=0, pairs=4, min_confidence=1.01, scene=sc)
         )
@@ -538,3 +542,59 @@ def test_a_place_whose_pre_place_is_out_of_reach_is_placed_directly():
     chk = f.place_check(arm, other, 0, sols, T_pl, direct=True)
     assert chk.ok and chk.direct
     assert verify_plan(res.plan, Planner(path, selector=sel).scene).ok
+
+
+# --- geometric candidates for a starved use ------------------------------------------------
+def test_a_starved_use_gets_geometric_candidates_most_of_which_the_labels_pass(cup):
+    ss = SceneSelection(cup)
+    G = np.tile(np.eye(4), (10, 1, 1))
+    rows = {"pick": np.arange(6), "place": 6 + np.arange(4)}
+    counts = Counter()
+    G2, rows2 = ss.add_geometric(G, rows, {"pick": False, "place": True}, 300, 5, counts)
+    assert rows2["pick"].tolist() == rows["pick"].tolist()  # not starved: as it was
+    assert rows2["place"][:4].tolist() == rows["place"].tolist()
+    n = len(rows2["place"]) - 4
+    assert 250 <= n <= 300 and counts["place_geometric"] == n and len(G2) == 10 + n
+    R = G2[10:, :3, :3]
+    np.testing.assert_allclose(R @ R.transpose(0, 2, 1), np.tile(np.eye(3), (n, 1, 1)), atol=1e-9)
+    G3, _ = ss.add_geometric(G, rows, {"pick": False, "place": True}, 300, 5, Counter())
+    np.testing.assert_array_equal(G2, G3)  # same seed, same candidates
+    # the closing axes within GEOMETRIC_CONE_DEG of the normal: the labels and the 10 deg
+    # pad tilt pass more of them than of the labels' own 20 deg candidates
+    from planner.grasp.labels import antipodal_candidates
+
+    wide = antipodal_candidates(cup.labeler.obj, 300, np.random.default_rng(5), cone_deg=20.0)
+
+    def passing(Gs):
+        lab = cup.labeler.label(Gs)
+        tilt = np.degrees(np.arccos(np.clip(lab.cos_cone, -1.0, 1.0)))
+        return int(((lab.reason == 0) & (tilt <= 10.0)).sum())
+
+    assert passing(G2[10:]) > 1.5 * passing(wide) > 0
+
+
+def test_geometric_candidates_find_the_picks_the_prior_misses():
+    """suite_medium_06 (a small object): the prior's picks fit only where the place grasps'
+    gripper sits; with the geometric candidates of the starved pick, tuples are feasible."""
+    sel = Selector(str(SUITE / "suite_medium_06.xml"))
+    on = sel.select(SamplerConfig(mode=SCENE))
+    assert on.feasible and on.cf > 0 and on.screen["pick_geometric"] > 0
+    off = sel.select(SamplerConfig(mode=SCENE, scene=SceneConfig(geometric=0)))
+    assert not off.feasible and "pick_geometric" not in off.screen
+
+
+def test_the_reason_of_poor_grasps_counts_each_fault(cup, monkeypatch):
+    """No pick grasp good enough: the line says how many failed for which fault, the most
+    first, and a gripper against the object is not a fixture to move the object away from."""
+    ss = SceneSelection(cup)
+    c = Counter(pick_proposed=500, pick_sdf=300, pick_grasp=40, pick_grasp_tilt=25,
+                pick_grasp_confidence=10, pick_grasp_too_wide=5, place_left_ok=3)  # fmt: skip
+    why = ss.reason(None, c, {"pick": ["left"], "place": ["left"]})
+    assert why.startswith("no pick grasp is good enough: of the 40 most clear of the scene")
+    assert "25 meet its faces tilted, 10 have low confidence, 5 do not fit the gripper" in why
+    monkeypatch.setattr(
+        ss.s.filter, "blockers", {"pk_collision": Counter({"robot-object: part0": 3})}
+    )
+    c.update(pick_left_pk_collision=3, pick_grasp=-38)
+    why = ss.reason(None, c, {"pick": ["left"], "place": ["left"]})
+    assert "blocked on every side by the object itself" in why and "away from" not in why
