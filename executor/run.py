@@ -11,9 +11,9 @@
    gripper reports done (and, for a grip, an object held);
 5. aborts on a vanished robot, a state older than `cfg.stale_s` (realtime, after a stall of
    this process's own loop or its realtime set-up: judged once the receive path had
-   RECEIVE_GRACE_S to deliver what arrived meanwhile), a robot fault, a tracking error over `cfg.track_err_max`, a dropped
-   object or a gripper timeout, and then sends a final hold setpoint (the robots also hold
-   when the executor's token goes).
+   RECEIVE_GRACE_S to deliver what arrived meanwhile), a robot fault, a tracking error over
+   `cfg.track_err_max`, a dropped object or a gripper timeout, and then sends a final hold
+   setpoint (the robots also hold when the executor's token goes).
 
 Realtime, the 500 Hz loop does only what cannot wait (docs/realtime.md): it waits with
 link.robot_side.Pacer (sleep, then spin to the deadline), checks, sends and hands one row to
