@@ -42,7 +42,8 @@ from twin.cell import ARMS, UR12E_VMAX, load_cell
 from twin.files import machine, write_results
 
 PLAN_CACHE = REPO / "runs" / "exec-bench" / "plans"
-STOLEN_BINS = (3.5, 7.0, 14.0)  #: [ms/s] stolen-CPU bins the runs' missed periods are shown by
+#: [ms/s] stolen-CPU bins the runs' completions and missed periods are shown by
+STOLEN_BINS = (3.5, 7.0, 14.0, 100.0)
 HOG_CODE = (
     "import sys, time\n"
     "end = time.monotonic() + float(sys.argv[1])\n"
@@ -228,7 +229,7 @@ def run_tasks(tasks, runs: int, hog: bool, tmp: Path, log=print) -> tuple[list[d
         for kind in ("rt", "hog") if hog else ("rt",):
             results, reasons, diffs, twin = [], [], [], []
             stolen = wall = 0.0
-            per_run = []  # (missed periods %, stolen ms per s) of each run
+            per_run = []  # (missed periods %, stolen ms per s, completed 1/0) of each run
             for i in range(runs):
                 h = Hog(plan.duration + 120.0) if kind == "hog" else None
                 s0, w0 = stolen_s(), time.monotonic()
@@ -241,7 +242,8 @@ def run_tasks(tasks, runs: int, hog: bool, tmp: Path, log=print) -> tuple[list[d
                 ds, dw = stolen_s() - s0, time.monotonic() - w0
                 late = np.asarray(res.lateness_s if res is not None else [], float)
                 missed = float(100 * np.mean(late > DT)) if late.size else float("nan")
-                per_run.append([missed, 1000 * ds / dw if dw > 0 else float("nan")])
+                done = float(res is not None and res.ok)
+                per_run.append([missed, 1000 * ds / dw if dw > 0 else float("nan"), done])
                 results.append(res)
                 twin.append(ts)
                 why = problem if res is None else res.reason
@@ -436,23 +438,28 @@ def _markdown(doc: dict, seconds: float, runs: int, tasks, hog: bool) -> str:
             f"| completed | {doc['realtime_completed']}/{doc['realtime_runs']} | "
             f"{doc.get('hog_completed', 'n/a')}/{doc.get('hog_runs', 'n/a')} |"
         )
-        pr = [x for r in rows[3:] for x in r.get("per_run_missed_pct_stolen_ms_per_s", [])]
-        pr = np.array([x for x in pr if np.all(np.isfinite(x))]).reshape(-1, 2)
+        # per run: missed %, stolen ms/s, completed (1/0; absent in files before 2026-12-20)
+        per_run = [x for r in rows[3:] for x in r.get("per_run_missed_pct_stolen_ms_per_s", [])]
+        pr = [list(x) + [float("nan")] * (3 - len(x)) for x in per_run]
+        pr = np.array([x for x in pr if np.all(np.isfinite(x[:2]))]).reshape(-1, 3)
         if len(pr):
             md += [
                 "",
-                "Missed periods by the CPU time the hypervisor stole during the run "
-                "(`per_run_missed_pct_stolen_ms_per_s` in the JSON rows):",
+                "Completions and missed periods by the CPU time the hypervisor stole during the "
+                "run (`per_run_missed_pct_stolen_ms_per_s` in the JSON rows: missed %, stolen "
+                "ms/s, completed):",
                 "",
-                "| stolen CPU during the run | runs | missed periods (mean) |",
-                "|---|---|---|",
+                "| stolen CPU during the run | runs | completed | missed periods (mean) |",
+                "|---|---|---|---|",
             ]
             edges = (0.0, *STOLEN_BINS, float("inf"))
             for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-                sel = pr[(pr[:, 1] >= lo) & (pr[:, 1] < hi), 0]
+                sel = pr[(pr[:, 1] >= lo) & (pr[:, 1] < hi)]
                 span = f">= {lo:.1f} ms/s" if hi == float("inf") else f"{lo:.1f}-{hi:.1f} ms/s"
-                mean = _f(float(sel.mean()) if len(sel) else None, ".3f")
-                md.append(f"| {span} | {len(sel)} | {mean} % |")
+                mean = _f(float(sel[:, 0].mean()) if len(sel) else None, ".3f")
+                done = sel[:, 2][np.isfinite(sel[:, 2])]
+                done = f"{int(done.sum())}/{len(done)}" if len(done) else "–"
+                md.append(f"| {span} | {len(sel)} | {done} | {mean} % |")
         md += [
             "",
             f"The machine's floor, a process that only waits for 2 ms deadlines ({seconds:.0f} s, "

@@ -236,3 +236,22 @@ def test_stolen_cpu_time_is_the_steal_column_of_proc_stat(tmp_path):
     f.write_text("cpu  1 2 3\n")  # a kernel without the column
     assert stolen_s(str(f)) == 0.0
     assert stolen_s(str(tmp_path / "missing")) == 0.0
+
+
+def test_the_exec_bench_counts_completions_by_the_cpu_time_stolen_during_each_run():
+    import json
+    from pathlib import Path
+
+    from executor.bench import _markdown
+
+    doc = json.loads((Path(__file__).resolve().parents[2] / "results/exec_bench.json").read_text())
+    for r in doc["rows"][3:]:
+        r["per_run_missed_pct_stolen_ms_per_s"] = []
+    doc["rows"][3]["per_run_missed_pct_stolen_ms_per_s"] = [
+        [0.0, 1.0, 1.0], [0.5, 2.0, 1.0], [20.0, 150.0, 0.0], [10.0, 120.0, 1.0],
+        [1.0, 50.0],  # a file written before completions were recorded
+    ]  # fmt: skip
+    md = _markdown(doc, 10.0, 20, ["cup"], True)
+    assert "| 0.0-3.5 ms/s | 2 | 2/2 | 0.250 % |" in md
+    assert "| >= 100.0 ms/s | 2 | 1/2 | 15.000 % |" in md
+    assert "| 14.0-100.0 ms/s | 1 | – | 1.000 % |" in md
