@@ -41,7 +41,13 @@ MOCKS = REPO / "tests" / "mocks"
 if str(MOCKS) not in sys.path:
     sys.path.insert(0, str(MOCKS))
 
-from bridge_harness import EXEC, BridgeProcess, expected_commands, kill_tree  # noqa: E402
+from bridge_harness import (  # noqa: E402
+    EXEC,
+    BridgeProcess,
+    expected_commands,
+    kill_tree,
+    plan_indices,
+)
 from fake_robotiq import FakeRobotiq  # noqa: E402
 
 STOPPED = re.compile(r"bridge (\w+) stopped: .*clamped (\d+), overruns (\d+)")
@@ -49,17 +55,10 @@ TRACK_ERR = 0.3  #: [rad] the fake arm lags more than a UR12e servo (see the doc
 
 
 def walk_plan(servo_q: np.ndarray, expected: np.ndarray, tol: float = 1e-9, window: int = 600):
-    """(plan samples superseded, servoJ targets off the plan, last plan index reached): the
-    targets walked through the plan samples in order, each matched within `window` ahead."""
-    j, skipped, off = 0, 0, 0
-    for q in servo_q:
-        hit = np.flatnonzero(np.max(np.abs(expected[j : j + window + 1] - q), axis=1) <= tol)
-        if hit.size:
-            skipped += max(0, int(hit[0]) - 1)
-            j += int(hit[0])
-        else:
-            off += 1
-    return skipped, off, j
+    """(plan samples superseded, servoJ targets off the plan, last plan index reached)."""
+    idx, skipped = plan_indices(servo_q, expected, tol, window)
+    on = idx[idx >= 0]
+    return skipped, int((idx < 0).sum()), int(on[-1]) if on.size else 0
 
 
 def one_run(plan_path: Path, plan, tmp: Path, hog: bool) -> dict:

@@ -121,22 +121,33 @@ def expected_commands(plan, arm: str) -> np.ndarray:
     return out[np.r_[True, np.any(np.diff(out, axis=0) != 0, axis=1)]]
 
 
-def match_plan(servo_q: np.ndarray, expected: np.ndarray, tol: float = 1e-9, max_skip=60):
-    """Walk servoJ targets through the expected commands in order. Returns (matched index
-    per call, number of expected samples never sent to servoJ); raises AssertionError on
-    a target that is not a plan sample within tol (in order, at most max_skip ahead)."""
-    j, idx, skipped = 0, [], 0
+def plan_indices(servo_q: np.ndarray, expected: np.ndarray, tol: float = 1e-9, window=600):
+    """The servoJ targets walked through the plan samples in order, each matched within
+    `window` ahead of the last match: (the plan index of each target, -1 for one that is no
+    plan sample there; plan samples superseded, i.e. passed over between matches)."""
+    j, skipped, idx = 0, 0, np.full(len(servo_q), -1)
     for i, q in enumerate(servo_q):
-        for k in range(j, min(j + max_skip + 1, len(expected))):
-            if np.max(np.abs(q - expected[k])) <= tol:
-                skipped += max(0, k - j - 1)
-                j = k
-                break
-        else:
-            d = np.max(np.abs(expected[j] - q))
-            raise AssertionError(f"servoJ #{i}: q not a plan sample near #{j} (off {d:.3g} rad)")
-        idx.append(j)
-    return np.array(idx), skipped
+        hit = np.flatnonzero(np.max(np.abs(expected[j : j + window + 1] - q), axis=1) <= tol)
+        if hit.size:
+            skipped += max(0, int(hit[0]) - 1)
+            j += int(hit[0])
+            idx[i] = j
+    return idx, skipped
+
+
+def match_plan(servo_q: np.ndarray, expected: np.ndarray, tol: float = 1e-9, max_skip=60):
+    """Walk servoJ targets through the expected commands in order (plan_indices). Returns
+    (matched index per call, number of expected samples never sent to servoJ); raises
+    AssertionError on a target that is not a plan sample within tol (in order, at most
+    max_skip ahead)."""
+    idx, skipped = plan_indices(servo_q, expected, tol, window=max_skip)
+    off = np.flatnonzero(idx < 0)
+    if off.size:
+        i = int(off[0])
+        j = int(idx[i - 1]) if i else 0
+        d = np.max(np.abs(expected[j] - servo_q[i]))
+        raise AssertionError(f"servoJ #{i}: q not a plan sample near #{j} (off {d:.3g} rad)")
+    return idx, skipped
 
 
 def kill_tree(procs) -> None:
