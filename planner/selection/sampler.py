@@ -73,9 +73,9 @@ class SceneConfig:
     rolls: int = 1
     #: a starved use's batch also gets this many geometric grasps (antipodal candidates on
     #: the object's surface, planner.grasp.labels.antipodal_candidates) beside the prior's
-    #: proposals, through the same centring, screen, discriminator, labels and exact checks
-    #: (0: off): the prior, trained on its object families, rarely proposes the one narrow
-    #: way in that a cubby or a ceiling leaves
+    #: proposals, through the same centring, screen and exact checks, gated by every grasp
+    #: label instead of the discriminator's floor (0: off): the prior, trained on its object
+    #: families, rarely proposes the one narrow way in that a cubby or a ceiling leaves
     geometric: int = 1000
     #: once the places are starved (none feasible after a batch), a place without a free
     #: pre-place and retreat is accepted when its place pose is free holding and released

@@ -932,7 +932,8 @@ class SceneSelection:
         log(1, 0, 0, b, None)
 
     # --- failure reasons -----------------------------------------------------------------
-    def _blockers(self, stage_prefix: str) -> str:
+    def _blockers(self, stage_prefix: str) -> list[str]:
+        """What collided most in the exact checks of these stages (at most 3 names)."""
         cnt = Counter()
         for st, c in self.s.filter.blockers.items():
             if st.startswith(stage_prefix):
@@ -946,7 +947,7 @@ class SceneSelection:
                 names["the object itself"] += v
             elif not geom.startswith(("left/", "right/")):
                 names[geom] += v
-        return ", ".join(n for n, _ in names.most_common(3))
+        return [n for n, _ in names.most_common(3)]
 
     def reason(self, sel, counts: Counter, arms_for: dict) -> str:
         """One line that says which pose fails, why, and what to change."""
@@ -985,8 +986,9 @@ class SceneSelection:
                     f"(of {n} proposed), {why}; check the object's size and what is around "
                     f"the {what}"
                 )
-            blockers = self._blockers(pre) or "the table or fixtures"
-            around = ", ".join(b for b in blockers.split(", ") if b != "the object itself")
+            hit = self._blockers(pre)
+            blockers = ", ".join(hit) or "the table or fixtures"
+            around = ", ".join(b for b in hit if b != "the object itself") if hit else blockers
             link = min(counts[f"{u}_{a}_link"] for a in arms)
             return (
                 f"the {u} is blocked on every side by {blockers}: of {n} {u} grasps "
@@ -1015,7 +1017,7 @@ class SceneSelection:
             "ho_screen": "no handover pose is reachable for both arms: widen the cell's "
             "handover region or move it between the arms",
             "ho_collision": "the holding arm collides at the handover "
-            f"({self._blockers('ho') or 'the scene'}): move the handover region",
+            f"({', '.join(self._blockers('ho')) or 'the scene'}): move the handover region",
             "rg_collision": "the grippers (or arms) collide at the regrasp: the object is "
             "too small for two grippers, or the handover region too tight",
             "ho_ik": "the handover is out of reach of the holding arm: move the region",
