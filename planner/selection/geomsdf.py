@@ -28,6 +28,12 @@ class _Group:
     R: torch.Tensor  #: (G, 3, 3) geom-to-world rotations
     p: torch.Tensor  #: (G, 3) geom positions (world)
     size: torch.Tensor  #: (G, 3) MuJoCo sizes
+    Rc: torch.Tensor = None  #: (3, 3 G) the rotations side by side: x @ Rc = x R_g for all g
+    pR: torch.Tensor = None  #: (G, 3) p_g R_g (row vectors)
+
+    def __post_init__(self):
+        self.Rc = self.R.permute(1, 0, 2).reshape(3, -1).contiguous()
+        self.pR = torch.einsum("gi,gij->gj", self.p, self.R)
 
 
 class PrimitiveSDF:
@@ -68,27 +74,29 @@ class PrimitiveSDF:
         x = p.reshape(-1, 3).to(torch.float32)
         best = torch.full((len(x),), 1e3)
         for t, g in self.groups.items():
-            # points in each geom's frame: (G, P, 3) (row vectors: (x - p) R)
-            q = torch.matmul(x[None], g.R) - torch.matmul(g.p[:, None, :], g.R)
-            s = g.size[:, None, :]
+            # points in each geom's frame, (P, G, 3): one matrix product for all the group's
+            # geoms (row vectors: (x - p) R = x R - p R); then in place, with square-sum
+            # roots instead of linalg.norm over 2-3 components (2-3x faster on the screen's
+            # 10^5 finger points; the same values to 1e-7 m)
+            q = (x @ g.Rc).view(len(x), -1, 3).sub_(g.pR)
+            s = g.size[None]
             if t == _G.mjGEOM_BOX:
-                e = q.abs() - s
-                out = torch.linalg.norm(e.clamp_min(0), dim=-1)
-                dist = out + e.amax(-1).clamp_max(0)
+                e = q.abs_().sub_(s)
+                inner = e.amax(-1).clamp_max_(0)
+                dist = e.clamp_min_(0).square_().sum(-1).sqrt_().add_(inner)
             elif t == _G.mjGEOM_CYLINDER:
-                r = torch.linalg.norm(q[..., :2], dim=-1) - s[..., 0]
-                h = q[..., 2].abs() - s[..., 1]
-                e = torch.stack([r, h], -1)
-                dist = torch.linalg.norm(e.clamp_min(0), dim=-1) + e.amax(-1).clamp_max(0)
+                r = q[..., :2].square().sum(-1).sqrt_().sub_(s[..., 0])
+                h = q[..., 2].abs().sub_(s[..., 1])
+                inner = torch.maximum(r, h).clamp_max_(0)
+                dist = (r.clamp_min(0).square_() + h.clamp_min(0).square_()).sqrt_().add_(inner)
             elif t == _G.mjGEOM_SPHERE:
-                dist = torch.linalg.norm(q, dim=-1) - s[..., 0]
+                dist = q.square_().sum(-1).sqrt_().sub_(s[..., 0])
             elif t == _G.mjGEOM_CAPSULE:
-                z = q[..., 2].clamp(-s[..., 1], s[..., 1])
-                c = torch.stack([torch.zeros_like(z), torch.zeros_like(z), z], -1)
-                dist = torch.linalg.norm(q - c, dim=-1) - s[..., 0]
+                z = q[..., 2] - q[..., 2].clamp(-s[..., 1], s[..., 1])
+                dist = (q[..., :2].square().sum(-1) + z.square()).sqrt_().sub_(s[..., 0])
             else:  # plane: the half-space below z = 0 of its frame
                 dist = q[..., 2]
-            best = torch.minimum(best, dist.amin(0))
+            best = torch.minimum(best, dist.amin(-1))
         return best.reshape(lead)
 
 

@@ -313,6 +313,46 @@ def test_primitive_sdf_is_exact_for_boxes_and_cylinders():
     assert float(prim(torch.tensor([[0.0, 0.3, -0.004]]))[0]) == pytest.approx(-0.004, abs=1e-4)
 
 
+def test_primitive_sdf_matches_mujoco_distances_for_every_primitive_type():
+    """Every primitive type the screen covers (a turned box, cylinder and capsule, a sphere,
+    a tilted plane), 120 points around each, inside and outside: the batched signed distance
+    equals MuJoCo's own mj_geomDistance to a 1 mm probe sphere (plus its radius)."""
+    from types import SimpleNamespace
+
+    import mujoco
+
+    from planner.selection.geomsdf import PrimitiveSDF
+
+    xml = """<mujoco><worldbody>
+    <geom name="b" type="box" size="0.05 0.02 0.03" pos="0.3 0 0.1" euler="10 20 30"/>
+    <geom name="c" type="cylinder" size="0.04 0.06" pos="-0.3 0.1 0.2" euler="40 0 15"/>
+    <geom name="s" type="sphere" size="0.05" pos="0 0.4 0.1"/>
+    <geom name="k" type="capsule" size="0.02 0.08" pos="0 -0.4 0.3" euler="0 70 10"/>
+    <geom name="f" type="plane" size="1 1 0.1" pos="0 0 -0.2" euler="5 -8 0"/>
+    <body name="probe" mocap="true" pos="0 0 2">
+      <geom name="p" type="sphere" size="0.001" contype="0" conaffinity="0"/></body>
+    </worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    rng = np.random.default_rng(0)
+    probe = m.geom("p").id
+    for name in "bcskf":
+        g = m.geom(name).id
+        prim = PrimitiveSDF(SimpleNamespace(model=m, scene_geoms=[g]))
+        assert prim.covered and prim.names == [name]
+        spread = np.repeat([[0.15], [0.04]], 60, 0)  # half of them close in
+        P = d.geom_xpos[g] + rng.uniform(-1.0, 1.0, (120, 3)) * spread
+        got = prim(torch.as_tensor(P, dtype=torch.float32)).numpy()
+        ref = []
+        for p in P:
+            d.mocap_pos[0] = p
+            mujoco.mj_forward(m, d)
+            ref.append(mujoco.mj_geomDistance(m, d, g, probe, 1.0, None) + 0.001)
+        assert (got < 0).any() and (got > 0).any(), name  # both sides were probed
+        np.testing.assert_allclose(got, ref, atol=1e-6, err_msg=name)
+
+
 def test_closed_fingers_under_the_support_are_screened_out_and_the_exact_check_agrees(cup):
     """A top-down pick whose closed fingertips end 4 mm inside the table is rejected before
     pairing (`pick_fingers`); 4 mm above the table it is not; the exact checker, fingers
