@@ -28,7 +28,7 @@ class _Group:
     R: torch.Tensor  #: (G, 3, 3) geom-to-world rotations
     p: torch.Tensor  #: (G, 3) geom positions (world)
     size: torch.Tensor  #: (G, 3) MuJoCo sizes
-    Rc: torch.Tensor = None  #: (3, 3 G) the rotations side by side: x @ Rc = x R_g for all g
+    Rc: torch.Tensor = None  #: (3, 3 G) the rotations side by side: Rc.T @ x = R_g^T x for all g
     pR: torch.Tensor = None  #: (G, 3) p_g R_g (row vectors)
 
     def __post_init__(self):
@@ -71,32 +71,34 @@ class PrimitiveSDF:
 
     def __call__(self, p: torch.Tensor) -> torch.Tensor:
         lead = p.shape[:-1]
-        x = p.reshape(-1, 3).to(torch.float32)
-        best = torch.full((len(x),), 1e3)
+        X = p.reshape(-1, 3).to(torch.float32).T  # (3, P)
+        best = torch.full((X.shape[1],), 1e3)
         for t, g in self.groups.items():
-            # points in each geom's frame, (P, G, 3): one matrix product for all the group's
-            # geoms (row vectors: (x - p) R = x R - p R); then in place, with square-sum
-            # roots instead of linalg.norm over 2-3 components (2-3x faster on the screen's
-            # 10^5 finger points; the same values to 1e-7 m)
-            q = (x @ g.Rc).view(len(x), -1, 3).sub_(g.pR)
-            s = g.size[None]
+            # the points in each geom's frame, one matrix product for all the group's geoms
+            # (x R - p R), laid out (G, 3, P) so that every step below works on contiguous
+            # (G, P) planes of one coordinate: ~10x faster than reductions over a last axis
+            # of 3 on the screen's 10^5 finger points, the same values to 1e-7 m
+            q = (g.Rc.T @ X).view(len(g.p), 3, -1).sub_(g.pR[:, :, None])
+            s = g.size[:, :, None]
+            x, y, z = q[:, 0], q[:, 1], q[:, 2]
             if t == _G.mjGEOM_BOX:
-                e = q.abs_().sub_(s)
-                inner = e.amax(-1).clamp_max_(0)
-                dist = e.clamp_min_(0).square_().sum(-1).sqrt_().add_(inner)
+                e = q.abs_().sub_(s)  # x, y, z now hold |q| - size
+                inner = torch.maximum(torch.maximum(x, y), z).clamp_max_(0)
+                e.clamp_min_(0).square_()
+                dist = (x + y).add_(z).sqrt_().add_(inner)
             elif t == _G.mjGEOM_CYLINDER:
-                r = q[..., :2].square().sum(-1).sqrt_().sub_(s[..., 0])
-                h = q[..., 2].abs().sub_(s[..., 1])
+                r = (x * x).add_(y * y).sqrt_().sub_(s[:, 0])
+                h = z.abs().sub_(s[:, 1])
                 inner = torch.maximum(r, h).clamp_max_(0)
                 dist = (r.clamp_min(0).square_() + h.clamp_min(0).square_()).sqrt_().add_(inner)
             elif t == _G.mjGEOM_SPHERE:
-                dist = q.square_().sum(-1).sqrt_().sub_(s[..., 0])
+                dist = (x * x).add_(y * y).add_(z * z).sqrt_().sub_(s[:, 0])
             elif t == _G.mjGEOM_CAPSULE:
-                z = q[..., 2] - q[..., 2].clamp(-s[..., 1], s[..., 1])
-                dist = (q[..., :2].square().sum(-1) + z.square()).sqrt_().sub_(s[..., 0])
+                dz = z - torch.minimum(torch.maximum(z, -s[:, 1]), s[:, 1])
+                dist = (x * x).add_(y * y).add_(dz * dz).sqrt_().sub_(s[:, 0])
             else:  # plane: the half-space below z = 0 of its frame
-                dist = q[..., 2]
-            best = torch.minimum(best, dist.amin(-1))
+                dist = z
+            best = torch.minimum(best, dist.amin(0))
         return best.reshape(lead)
 
 
