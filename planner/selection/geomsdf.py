@@ -71,14 +71,17 @@ class PrimitiveSDF:
 
     def __call__(self, p: torch.Tensor) -> torch.Tensor:
         lead = p.shape[:-1]
-        X = p.reshape(-1, 3).to(torch.float32).T  # (3, P)
+        return self.planes(p.reshape(-1, 3).to(torch.float32).T).reshape(lead)
+
+    def planes(self, X: torch.Tensor) -> torch.Tensor:
+        """Signed distance (P,) at world points given as coordinate rows X (3, P) float32."""
         best = torch.full((X.shape[1],), 1e3)
         for t, g in self.groups.items():
             # the points in each geom's frame, one matrix product for all the group's geoms
             # (x R - p R), laid out (G, 3, P) so that every step below works on contiguous
             # (G, P) planes of one coordinate: ~10x faster than reductions over a last axis
             # of 3 on the screen's 10^5 finger points, the same values to 1e-7 m
-            q = (g.Rc.T @ X).view(len(g.p), 3, -1).sub_(g.pR[:, :, None])
+            q = (g.Rc.T @ X).view(len(g.p), 3, X.shape[1]).sub_(g.pR[:, :, None])
             s = g.size[:, :, None]
             x, y, z = q[:, 0], q[:, 1], q[:, 2]
             if t == _G.mjGEOM_BOX:
@@ -99,7 +102,7 @@ class PrimitiveSDF:
             else:  # plane: the half-space below z = 0 of its frame
                 dist = z
             best = torch.minimum(best, dist.amin(0))
-        return best.reshape(lead)
+        return best
 
 
 def finger_points(spacing: float = 0.005, palm: bool = False) -> tuple[np.ndarray, np.ndarray]:

@@ -225,10 +225,11 @@ class SceneSelection:
         (n,)) for grasps G (n, 4, 4, object frame), from the object cloud."""
         g = gripper_geometry()
         Ginv = torch.linalg.inv(G.detach())
-        Pg = self.P_obj @ Ginv[:, :3, :3].transpose(1, 2) + Ginv[:, None, :3, 3]  # (n, M, 3)
+        # the cloud in each grasp frame laid out (n, 3, M): per-coordinate planes
+        Pg = (Ginv[:, :3, :3] @ self.P_obj.T).add_(Ginv[:, :3, 3, None])
         hy, hz = float(g.pad_half_size[1]), float(g.pad_half_size[2])
-        inside = (Pg[..., 1].abs() <= hy) & ((Pg[..., 2] - g.pad_center_z).abs() <= hz)
-        span = torch.where(inside, Pg[..., 0].abs(), torch.zeros_like(Pg[..., 0])).amax(-1)
+        inside = (Pg[:, 1].abs() <= hy) & ((Pg[:, 2] - g.pad_center_z).abs() <= hz)
+        span = Pg[:, 0].abs().masked_fill_(~inside, 0.0).amax(-1)
         return span, inside.any(-1)
 
     def fit_energy(self, G: torch.Tensor) -> torch.Tensor:
@@ -252,11 +253,17 @@ class SceneSelection:
             span, _ = self._span(G)
             w = (2 * span).clamp(max=gripper_geometry().stroke)
         fp, side = self.fingers[points]
-        pts = fp[None].repeat(len(G), 1, 1)
-        pts[..., 0] += side[None] * w[:, None] / 2
         T = self.T_close[use] @ G
-        pw = pts @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
-        return self.prim[use](pw).amin(-1)
+        return self._clearance(use, T, fp, side[None] * w[:, None] / 2)
+
+    def _clearance(self, use: str, T: torch.Tensor, pts: torch.Tensor, dx: torch.Tensor):
+        """Least primitive-fixture distance (n,) of gripper-frame points pts (K, 3), shifted
+        by dx (n, K) along the closing axis, at world poses T (n, 4, 4): computed as
+        coordinate rows R pts + dx R[:, 0] + t (n, 3, K), the layout PrimitiveSDF works in."""
+        R = T[:, :3, :3]
+        pw = (R @ pts.T).addcmul_(R[:, :, 0, None], dx[:, None, :]).add_(T[:, :3, 3, None])
+        X = pw.permute(1, 0, 2).reshape(3, -1)
+        return self.prim[use].planes(X).view(len(T), len(pts)).amin(-1)
 
     def gripper_clearance(
         self, G: torch.Tensor, use: str, T_pre, points: str = "fine"
@@ -271,14 +278,10 @@ class SceneSelection:
         c = self.s.motion
         w = (2 * span + c.pregrasp_clearance).clamp(max=self.s.filter.stroke)
         gp, side = self.gripper_pts[points]
-        pts = gp[None].repeat(len(G), 1, 1)
-        pts[..., 0] += side[None] * w[:, None] / 2
+        dx = side[None] * w[:, None] / 2
         T = torch.as_tensor(self.T_obj[use], dtype=torch.float32) @ G
-        out = []
-        for P in (T, torch.as_tensor(T_pre, dtype=torch.float32)):
-            pw = pts @ P[:, :3, :3].transpose(1, 2) + P[:, None, :3, 3]
-            out.append(self.prim[use](pw).amin(-1))
-        return torch.minimum(*out)
+        T_pre = torch.as_tensor(T_pre, dtype=torch.float32)
+        return torch.minimum(self._clearance(use, T, gp, dx), self._clearance(use, T_pre, gp, dx))
 
     def propose(self, sc: SceneConfig, seed: int, sizes=None) -> tuple[torch.Tensor, dict]:
         """(P + Q, 9) grasp vectors: rows 0..P-1 steered as picks, P..P+Q-1 as places;
