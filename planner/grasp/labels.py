@@ -90,6 +90,23 @@ def line_intervals(
     return s_in, s_out, fi, fo
 
 
+def _occupancy(s_in: np.ndarray, s_out: np.ndarray, valid: np.ndarray, xb: np.ndarray):
+    """(G, L, NB) whether bin centre xb[j] (ascending) lies in some valid interval
+    [s_in, s_out] (G, L, K) of the line: each interval covers the bins from the first with
+    xb >= s_in to the last with xb <= s_out (the same comparisons, by binary search), marked
+    as +1 / -1 at its ends and summed along the bins (~6x faster than comparing every bin
+    with every interval)."""
+    G, L, K = s_in.shape
+    n1 = len(xb) + 1
+    lo = np.searchsorted(xb, s_in, "left")
+    hi = np.searchsorted(xb, s_out, "right")
+    m = valid & (lo < hi)
+    row = np.broadcast_to(np.arange(G * L).reshape(G, L, 1) * n1, s_in.shape)[m]
+    size = G * L * n1
+    w = np.bincount(row + lo[m], minlength=size) - np.bincount(row + hi[m], minlength=size)
+    return np.cumsum(w.reshape(G, L, n1), axis=-1)[..., :-1] > 0
+
+
 def _first(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Index of the first True per row and whether there is one. mask (G, N)."""
     return mask.argmax(1), mask.any(1)
@@ -147,11 +164,7 @@ class GraspLabeler:
         o = np.einsum("gij,lj->gli", R, self.lines) + t[:, None]
         s_in, s_out, fi, fo = line_intervals(self.A, self.b, o, d)
         valid = s_in <= s_out  # (G,L,K)
-        occ = (
-            valid[:, :, None]
-            & (s_in[:, :, None] <= xb[None, None, :, None])
-            & (xb[None, None, :, None] <= s_out[:, :, None])
-        ).any(-1)  # (G,L,NB)
+        occ = _occupancy(s_in, s_out, valid, xb)  # (G,L,NB)
         S = occ.any(1)  # (G,NB)
         G, nb = S.shape
         c = nb // 2

@@ -68,6 +68,28 @@ def test_labels_on_a_box():
     assert list(pen) == [False, False, True] and list(miss) == [False, True, False]
 
 
+def test_line_occupancy_marks_the_bins_inside_each_interval():
+    """The labels' bin occupancy (binary search + running sum) equals comparing every bin
+    centre with every interval: empty, unbounded (+-inf), ties on a bin centre, several
+    intervals per line."""
+    from planner.grasp.labels import _occupancy
+
+    rng = np.random.default_rng(3)
+    xb = np.arange(-20, 21) * 0.001
+    s_in = rng.choice(np.r_[xb, rng.uniform(-0.03, 0.03, 60), -np.inf, np.inf], (7, 5, 4))
+    s_out = s_in + rng.choice([-0.002, 0.0, 0.0005, 0.001, 0.004, 0.03, np.inf], s_in.shape)
+    valid = s_in <= s_out
+    valid[0, 0] = False
+    want = (
+        valid[:, :, None]
+        & (s_in[:, :, None] <= xb[None, None, :, None])
+        & (xb[None, None, :, None] <= s_out[:, :, None])
+    ).any(-1)
+    got = _occupancy(s_in, s_out, valid, xb)
+    assert got.shape == want.shape and want.any() and not want.all()
+    np.testing.assert_array_equal(got, want)
+
+
 def test_geometric_positives_hold_in_physics():
     obj = make_object("cylinder", 7)
     rng = np.random.default_rng(0)
