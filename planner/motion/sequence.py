@@ -51,6 +51,12 @@ class KeyPoses:
         return {k: getattr(self, k) for k in KEYS}
 
 
+#: [rad] shoulder-pan turns of the holding arm, from home, tried (in the order that takes
+#: its tool farthest from the other arm's base) when the receiving arm finds no way home past
+#: it after the place (SequencePlanner._way_home)
+ASIDE_PAN = (0.8, -0.8, 1.6, -1.6)
+
+
 @dataclass
 class MotionConfig:
     pregrasp_offset: float = 0.10  #: [m] back along the grasp z before pick/regrasp/place
@@ -652,6 +658,34 @@ class SequencePlanner:
             self._add_motion("move", n1, {a1: tr1})
             self._add_motion("move", n2, {a2: tr2})
 
+    def _way_home(self, H: str, R: str) -> None:
+        """R home after the place. When no path exists with H at home (R placed across the
+        cell, beside H's base: suite_medium_17's placing arm has H's upper arm in every way
+        back), H steps aside first: turned about its base (ASIDE_PAN, the turn that takes
+        its tool farthest from R's base first), R goes home past it, H goes back home;
+        each a free move of one arm, checked with the other where it is."""
+        home = self.scene.cell.home
+        try:
+            self._add_motion("move", f"{R} -> home", {R: self.move(R, home(R), "R home")})
+            return
+        except MotionError as e:
+            first = e
+        base = self.scene.cell.T_world_base(R)[:3, 3]
+        asides = [home(H) + np.r_[d, np.zeros(5)] for d in ASIDE_PAN]
+        asides.sort(key=lambda q: -float(np.linalg.norm(self._tcp(H, q)[0][0] - base)))
+        for q_aside in asides:
+            q_before, phases = dict(self.q), len(self.phases)
+            try:
+                self._add_motion("move", f"{H} aside", {H: self.move(H, q_aside, "H aside")})
+                self._add_motion("move", f"{R} -> home", {R: self.move(R, home(R), "R home")})
+                self._add_motion("move", f"{H} -> home", {H: self.move(H, home(H), "H back")})
+            except MotionError:
+                self.q, self.phases[phases:] = q_before, []
+                continue
+            self.planners["R home"] += f" ({H} aside, pan {q_aside[0] - home(H)[0]:+.1f} rad)"
+            return
+        raise first
+
     def _together_free(self, a1, tr1, a2, tr2) -> bool:
         n = max(len(tr1.t), len(tr2.t))
         idx = np.arange(n)
@@ -813,9 +847,7 @@ class SequencePlanner:
         keys["pl"] = {R: self.q[R].copy()}
         self.release(R, f"{R} release (place)", stage="place")
         self.retreat(R, pp["place"], pp["pl_retreat"], f"{R} retreat")
-        self._add_motion(
-            "move", f"{R} -> home", {R: self.move(R, self.scene.cell.home(R), "R home")}
-        )
+        self._way_home(H, R)
         st1 = dict(self.checker.stats) | {f"sphere_{k}": v for k, v in self.pre.stats.items()}
         checks = {k: st1[k] - st0.get(k, 0) for k in st1}
         return MotionResult(

@@ -133,3 +133,33 @@ def test_an_approach_through_the_wrist_singularity_stays_near_its_line():
     strict = SequencePlanner(scene, P, MotionConfig(singular_line_tolerance=0.005))
     with pytest.raises(MotionError, match="approach regrasp"):
         strict.plan(key, q_key, roles=tuple(d["roles"]))
+
+
+
+def test_the_holding_arm_steps_aside_when_the_receiving_arm_has_no_way_home_past_it():
+    """suite_medium_17: the left arm placed in a niche beside the right arm's base; with the
+    right arm at home its upper arm is in every way back (OMPL finds none). The right arm
+    turns aside, the left goes home past it, the right returns: three free one-arm moves,
+    every 2 ms sample checked with the other arm where it is."""
+    from planner.motion.collision import CellChecker
+
+    d = json.loads((DATA / "medium_17_way_home.json").read_text())  # the plan's state there
+    scene = build_scene(Path(__file__).parents[3] / "mjcf/tasks/suite/suite_medium_17.xml")
+    sp = SequencePlanner(scene, perceive(scene).P_object)
+    sp.H, sp.R = H, R = d["roles"]
+    sp._reset_state()
+    sp.q = {a: np.array(v) for a, v in d["q"].items()}
+    sp.width, sp.T_obj = dict(d["width"]), np.array(d["T_world_object"])
+    start, home = dict(sp.q), scene.cell.home
+    sp._way_home(H, R)  # tries the plain way home first: it would be the only phase
+    assert [ph.name for ph in sp.phases] == [f"{H} aside", f"{R} -> home", f"{H} -> home"]
+    assert f"{H} aside" in sp.planners["R home"]
+    for a in (H, R):
+        np.testing.assert_allclose(sp.q[a], home(a))
+    ck, q = CellChecker(scene), dict(start)
+    for ph in sp.phases:
+        (arm,) = ph.arms
+        for qa in ph.q[arm]:
+            ck.set_state({**q, arm: qa}, width=sp.width, T_world_object=sp.T_obj)
+            assert not ck.collides(), ph.name
+        q[arm] = ph.q[arm][-1]
