@@ -135,7 +135,6 @@ def test_an_approach_through_the_wrist_singularity_stays_near_its_line():
         strict.plan(key, q_key, roles=tuple(d["roles"]))
 
 
-
 def test_the_holding_arm_steps_aside_when_the_receiving_arm_has_no_way_home_past_it():
     """suite_medium_17: the left arm placed in a niche beside the right arm's base; with the
     right arm at home its upper arm is in every way back (OMPL finds none). The right arm
