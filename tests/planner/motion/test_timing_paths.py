@@ -116,7 +116,18 @@ def test_path_check_and_timed_check_agree():
 
     seg = sampled_segment_check(_thin_slab, free_many, UR12E_VMAX, A, J)
     assert not seg(a, b)
-    p = plan_path(_thin_slab, a, b, "exact", seg_free=seg)
+    # OMPL is seeded once per process, so this query's random stream depends on the queries
+    # earlier tests made; on this 6 mrad slab 8 of 30 queries in a row find no path that
+    # passes the exact check (the raw paths graze it between OMPL's 0.01 rad checks): the
+    # property under test is the returned path's, so the first of 5 queries that returns one
+    for _ in range(5):
+        try:
+            p = plan_path(_thin_slab, a, b, "exact", seg_free=seg)
+            break
+        except PathError:
+            continue
+    else:
+        pytest.fail("5 queries in a row found no path through the thin slab")
     assert p.planner != "straight"
     tr = time_stops(p.waypoints, UR12E_VMAX, A, J)
     assert all(_thin_slab(q) for q in tr.q)
