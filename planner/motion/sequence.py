@@ -683,6 +683,7 @@ class SequencePlanner:
                 self.q, self.phases[phases:] = q_before, []
                 continue
             self.planners["R home"] += f" ({H} aside, pan {q_aside[0] - home(H)[0]:+.1f} rad)"
+            self.failed_segment = None  # recovered, as the regrasp fallback records it
             return
         raise first
 

@@ -12,7 +12,7 @@ every static geom was, and the screen keeps the voxel grid for the rest.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -28,8 +28,10 @@ class _Group:
     R: torch.Tensor  #: (G, 3, 3) geom-to-world rotations
     p: torch.Tensor  #: (G, 3) geom positions (world)
     size: torch.Tensor  #: (G, 3) MuJoCo sizes
-    Rc: torch.Tensor = None  #: (3, 3 G) the rotations side by side: Rc.T @ x = R_g^T x for all g
-    pR: torch.Tensor = None  #: (G, 3) p_g R_g (row vectors)
+    #: derived: (3, 3 G) the rotations side by side (Rc.T @ x = R_g^T x for all g), and
+    #: (G, 3) p_g R_g (row vectors)
+    Rc: torch.Tensor = field(init=False, repr=False)
+    pR: torch.Tensor = field(init=False, repr=False)
 
     def __post_init__(self):
         self.Rc = self.R.permute(1, 0, 2).reshape(3, -1).contiguous()
