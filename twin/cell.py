@@ -69,7 +69,7 @@ class CellConfig:
     accel_limits: np.ndarray  #: (6,) [rad/s^2]
     cartesian_speed: float  #: [m/s]
     raw: dict = field(repr=False, default_factory=dict)
-    #: joint name -> twin.servo.JointResponse (the `servo:` section; {}: follow directly)
+    #: joint name -> twin.servo_section.JointResponse (the `servo:` section; {}: follow directly)
     servo: dict = field(default_factory=dict)
     #: (6,) [rad/s^3] per-joint jerk bound of planned motions (planning.jerk_limits)
     jerk_limits: np.ndarray = field(default_factory=lambda: np.full(6, 25.0))
@@ -122,7 +122,7 @@ def default_cell_path() -> Path:
 
 
 def _servo(raw: dict, path: Path) -> dict:
-    from twin.servo import parse_servo_section
+    from twin.servo_section import parse_servo_section
 
     try:
         return parse_servo_section(raw.get("servo"), JOINT_NAMES)
