@@ -38,7 +38,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from twin.cell import ARMS
-from twin.poses import mat_to_quat, xyzw
+from twin.poses import mat_to_quat, quat_to_mat, xyzw
 
 BLOCK = 250  #: ticks per send_columns block (0.5 s of stream)
 BODY_EVERY = 10  #: body transforms every n ticks (50 Hz)
@@ -95,9 +95,8 @@ def log_geom(rec: rr.RecordingStream, path: str, m: mujoco.MjModel, g: int, pos,
             lengths=[2 * size[1]], radii=[size[0]], centers=[pos], quaternions=q, **style
         )
     elif t == G.mjGEOM_CAPSULE:
-        R = np.zeros(9)
-        mujoco.mju_quat2Mat(R, np.asarray(quat_wxyz, float))
-        base = np.asarray(pos) - R.reshape(3, 3)[:, 2] * size[1]  # rerun capsules start at 0
+        R = quat_to_mat(quat_wxyz)
+        base = np.asarray(pos) - R[:, 2] * size[1]  # rerun capsules start at 0
         prim = rr.Capsules3D(
             lengths=[2 * size[1]], radii=[size[0]], translations=[base], quaternions=q, **style
         )

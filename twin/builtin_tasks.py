@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 
 from twin.cell import MJCF_DIR
-from twin.poses import quat_to_mat
+from twin.poses import axis_angle_to_quat, quat_mul, quat_to_mat
 
 TASK_DIR = MJCF_DIR / "tasks"
 OBJ_RGBA = {
@@ -23,25 +23,6 @@ OBJ_RGBA = {
     "t_brick": "0.95 0.65 0.1 1",
     "bridge_brick": "0.2 0.55 0.9 1",
 }
-
-
-def _q_axis(axis, angle_deg: float) -> np.ndarray:
-    a = math.radians(angle_deg) / 2
-    v = np.asarray(axis, float) / np.linalg.norm(axis)
-    return np.array([math.cos(a), *(math.sin(a) * v)])
-
-
-def _qmul(a, b) -> np.ndarray:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ]
-    )
 
 
 def _fmt(v) -> str:
@@ -57,7 +38,7 @@ def cup_parts():
     for k in range(12):
         ang = 2 * math.pi * k / 12
         c = (r_mid * math.cos(ang), r_mid * math.sin(ang), h / 2)
-        q = _q_axis((0, 0, 1), math.degrees(ang))
+        q = axis_angle_to_quat((0, 0, 1), ang)
         parts.append(("box", c, q, (wall / 2, half_w, h / 2)))
     parts.append(("cylinder", (0, 0, bottom / 2), (1, 0, 0, 0), (r_out - 0.001, bottom / 2)))
     # handle on +x: two arms and a grip bar
@@ -186,13 +167,13 @@ def _box(name, pos, size, cls="fixture"):
 
 def main() -> None:
     # cup: lying on its side (axis along +y, a stave down), placed upright on the right
-    q_side = _q_axis((1, 0, 0), -90.0)
+    q_side = axis_angle_to_quat((1, 0, 0), math.radians(-90.0))
     write_task(
         "cup",
         "easy",
         *cup_parts(),
         init=((-0.3, 0.6, 0.045 - 0.0), q_side),
-        target=((0.3, 0.6, 0.0005), _q_axis((0, 0, 1), 60.0)),
+        target=((0.3, 0.6, 0.0005), axis_angle_to_quat((0, 0, 1), math.radians(60.0))),
         fixtures="",
     )
     # t_brick: flat on the table, placed standing (bar down, stem up) on a shelf block
@@ -204,7 +185,10 @@ def main() -> None:
         init=((-0.3, 0.55, 0.0005), (1, 0, 0, 0)),
         target=(
             (0.35, 0.65 + 0.02, 0.12 + 0.0705),
-            _qmul(_q_axis((0, 0, 1), 25.0), _q_axis((1, 0, 0), -90.0)),
+            quat_mul(
+                axis_angle_to_quat((0, 0, 1), math.radians(25.0)),
+                axis_angle_to_quat((1, 0, 0), math.radians(-90.0)),
+            ),
         ),
         fixtures=shelf,
     )
@@ -236,8 +220,8 @@ def main() -> None:
         "bridge_brick",
         "hard",
         *bridge_parts(),
-        init=((bx, by, 0.01 + 0.025 + 0.0005), _q_axis((1, 0, 0), 90.0)),
-        target=((sx, sy - 0.03, 0.15 + 0.0005), _q_axis((0, 0, 1), 10.0)),
+        init=((bx, by, 0.01 + 0.025 + 0.0005), axis_angle_to_quat((1, 0, 0), math.radians(90.0))),
+        target=((sx, sy - 0.03, 0.15 + 0.0005), axis_angle_to_quat((0, 0, 1), math.radians(10.0))),
         fixtures=bin_geoms + "\n" + shelf_geoms,
     )
     for n in ("cup", "t_brick", "bridge_brick"):

@@ -9,14 +9,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-
-def rot_err(R_target: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """Rotation vector (3,) [rad] taking R to R_target, in the world frame."""
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R_target @ R.T).ravel())
-    v = np.zeros(3)
-    mujoco.mju_quat2Vel(v, q, 1.0)
-    return v
+from twin.poses import rot_err
 
 
 def solve_site_ik(

@@ -7,7 +7,7 @@ import numpy as np
 
 from twin.cell import ARMS, UR12E_VMAX
 from twin.gripper import gripper_geometry
-from twin.poses import pose_to_T
+from twin.poses import mat_to_quat, pose_to_T
 from twin.scene import Scene, build_scene
 from twin.servo import JointServo, response_from_cell
 
@@ -34,10 +34,8 @@ def site_pose(data: mujoco.MjData, site: int) -> np.ndarray:
 
 def set_free_pose(data: mujoco.MjData, qpos_adr: int, T_world_body: np.ndarray) -> None:
     """Write a pose (4, 4) into a free joint's 7 qpos values (position, quaternion wxyz)."""
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(T_world_body[:3, :3]).ravel())
     data.qpos[qpos_adr : qpos_adr + 3] = T_world_body[:3, 3]
-    data.qpos[qpos_adr + 3 : qpos_adr + 7] = q
+    data.qpos[qpos_adr + 3 : qpos_adr + 7] = mat_to_quat(T_world_body[:3, :3])
 
 
 class Twin:
