@@ -1,4 +1,4 @@
-"""Run metrics (DESIGN.md section 9) from an execution result and its plan."""
+"""Run metrics (docs/metrics.md section 2) from an execution result and its plan."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from twin.poses import pose_to_T
 
 POS_TOL_M = 0.02  #: Exec %: the object ends within 2 cm ...
 ANGLE_TOL_DEG = 15.0  #: ... and 15 deg of the target
-#: DESIGN 9 metric keys a plan may carry (printed when present)
+#: plan metric keys (docs/metrics.md section 1) a plan may carry (printed when present)
 PLAN_METRICS = (
     "traj_delta_rad",
     "traj_len_m",
@@ -48,7 +48,7 @@ def _snapshot_pose(res: Result, name: str) -> np.ndarray | None:
 
 
 def failure_note(res: Result, pos_err: float | None, ang_err: float | None) -> str:
-    """One line saying why an execution does not count (DESIGN 9 Exec), "" when it does.
+    """One line saying why an execution does not count (Exec, docs/metrics.md), "" when it does.
 
     Aborted: the executor's reason and the phase it stopped in. Completed: how far the object
     ended from its target and, when the place snapshot has it, where it was released and how

@@ -29,7 +29,7 @@ class Replay:
     dropped: bool  #: a gripper that should hold the object closed on nothing or lost it
     max_track_err_rad: float
     T_world_object: np.ndarray | None  #: final object pose
-    exec_success: bool  #: DESIGN 9 Exec: completed, within 2 cm and 15 deg, never dropped
+    exec_success: bool  #: Exec (docs/metrics.md): completed, within 2 cm and 15 deg, never dropped
     result: Result  #: what the executor reports (reason when it aborted)
     note: str = ""  #: why the execution does not count (one line), "" when it does
 

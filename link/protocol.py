@@ -1,4 +1,4 @@
-"""The executor <-> robot protocol (DESIGN.md section 8): one codec for every side.
+"""The executor <-> robot protocol (docs/protocol.md): one codec for every side.
 
 High-rate messages (servo setpoints, robot state) use a fixed little-endian binary layout
 with a version byte and a message-type byte; low-rate ones (gripper commands, info, world

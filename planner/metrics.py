@@ -1,4 +1,4 @@
-"""The metrics of DESIGN.md section 9 computed from a plan (one definition for all users)."""
+"""The metrics of docs/metrics.md section 1 computed from a plan (one definition for all users)."""
 
 from __future__ import annotations
 

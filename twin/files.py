@@ -1,5 +1,5 @@
 """Files written whole or not at all (temporary name beside the target, then rename), and
-the results files of the benchmarks (DESIGN §11)."""
+the results files of the benchmarks (docs/results.md)."""
 
 from __future__ import annotations
 

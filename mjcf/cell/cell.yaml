@@ -1,6 +1,6 @@
 # The cell config: single source for the twin and the planner (calibration rewrites it).
 # Units: metres, radians, seconds. Quaternions wxyz. World: z up, origin on the table top
-# midway between the arm bases, +y toward the workspace (DESIGN.md section 3).
+# midway between the arm bases, +y toward the workspace (docs/frames.md section 2).
 version: 1
 table:
   center_xy: [0.0, 0.35]     # [m] table top centre
@@ -17,7 +17,7 @@ arms:
     home: [0.0, -1.5707963267948966, 1.5707963267948966, -1.5707963267948966, -1.5707963267948966, 0.0]
 gripper:
   model: mjcf/gripper/gripper.xml
-  # T_flange_grasp: the grasp frame (DESIGN 3) relative to the UR tool0 flange
+  # T_flange_grasp: the grasp frame (docs/frames.md 3) relative to the UR tool0 flange
   flange_grasp_pos: [0.0, 0.0, 0.0]
   flange_grasp_quat: [1.0, 0.0, 0.0, 0.0]
 roles:
@@ -27,7 +27,7 @@ handover:
   center: [0.0, 0.45, 0.45]  # [m] handover region box centre (world)
   half_size: [0.15, 0.12, 0.12]
   direction: null            # null: unit vector from holding base toward receiving base, horizontal
-  c_min: 0.5                 # orientation cost margin (DESIGN 6)
+  c_min: 0.5                 # orientation cost margin (docs/frames.md 4)
 planning:
   # velocities: speed_scale x (1 - velocity_margin) x the published UR12e joint speeds
   # (120, 120, 180, 180, 180, 180 deg/s, link/robot.py); the margin keeps the streamed

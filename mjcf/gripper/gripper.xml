@@ -1,5 +1,5 @@
 <!-- Parallel-jaw gripper with the size and 0-140 mm stroke of a Robotiq 2F-140, written for
-     bicompodiff (see README.md). The root body frame is the grasp frame of DESIGN.md 3:
+     bicompodiff (see README.md). The root body frame is the grasp frame of docs/frames.md 3:
      origin at the gripper base (mounted on the UR tool0 flange), +z the approach direction,
      +x the closing direction. The TCP, centre between the pads, lies at z = 0.19 m.
      Collision geoms group 3, visual group 2, sites group 4. -->

@@ -1,6 +1,6 @@
 """Grasp prior: procedural grasp data, a DDPM over 6-DoF grasps and a discriminator.
 
-Public API (object frame of the given cloud; grasp frame of DESIGN §3):
+Public API (object frame of the given cloud; grasp frame of docs/frames.md §3):
 
 - ``GraspPrior.load()``: ``.encode(P) -> CloudFeatures``, ``.eps(x_t, t, feats)``,
   ``.scheduler`` (alpha, alpha_bar, beta, sigma, timesteps), ``.sample(P, n, seed)``,

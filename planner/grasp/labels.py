@@ -1,6 +1,6 @@
 """Geometric grasp labels: pad closing along exact lines, friction cone, contact area, collision.
 
-A grasp is T_obj_grasp (4x4), grasp frame of DESIGN §3 (origin at the gripper base, +z
+A grasp is T_obj_grasp (4x4), grasp frame of docs/frames.md §3 (origin at the gripper base, +z
 approach, +x closing). The check closes both pads along a grid of lines through the pad faces
 (parallel to +x), intersected exactly with the convex parts (half-spaces) and binned at 1 mm:
 
@@ -28,7 +28,7 @@ from .scene import GraspScene, build_scene
 REASONS = ("ok", "miss", "too_wide", "sweep", "friction", "contact_area", "off_centre", "collision")
 BIN = 0.001  #: [m] line binning along the closing axis
 CLEARANCE = 0.01  #: [m] pre-grasp clearance per side
-CA_TOL = 0.003  #: [m] pad-to-surface distance counted as contact (DESIGN §9)
+CA_TOL = 0.003  #: [m] pad-to-surface distance counted as contact (CA %, docs/metrics.md §1)
 
 
 @dataclass(frozen=True)

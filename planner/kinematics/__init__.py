@@ -1,6 +1,6 @@
 """UR12e kinematics: FK (numpy / torch), analytic IK (8 branches) and SubnetIK (learned IK).
 
-Frames: T_world_grasp = T_world_base @ FK_dh(q) @ T_flange_grasp (DESIGN.md section 3).
+Frames: T_world_grasp = T_world_base @ FK_dh(q) @ T_flange_grasp (docs/frames.md section 3).
 IK works in the arm's DH base frame: analytic IK on T_base_flange (or T_base_grasp through
 AnalyticIK), SubnetIK on T_base_grasp. Joint order: shoulder_pan ... wrist_3, radians.
 """

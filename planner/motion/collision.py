@@ -1,9 +1,9 @@
 """Exact collision checking of cell states on the twin's MuJoCo model.
 
 A state is both arms' joints, both gripper openings, and the object either resting at a
-pose or held by one gripper with a fixed T_grasp_object. Counted as collisions (DESIGN 9,
-Succ %): robot-robot, robot-scene, held object-scene, and robot-object except the holding
-gripper's own contact with the object it holds. Robot links must keep
+pose or held by one gripper with a fixed T_grasp_object. Counted as collisions (Succ %,
+docs/metrics.md section 1): robot-robot, robot-scene, held object-scene, and robot-object
+except the holding gripper's own contact with the object it holds. Robot links must keep
 `robot_clearance` from each other; other contacts count when they penetrate deeper than
 their tolerance (resting and held contacts touch at distance ~0).
 """

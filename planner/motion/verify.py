@@ -1,4 +1,4 @@
-"""Check a finished plan at every 2 ms sample: collisions (DESIGN 9 Succ %) and joint limits.
+"""Check a finished plan at every 2 ms sample: collisions and limits (Succ %, docs/metrics.md).
 
 The state along the timeline (who holds the object, gripper openings) is replayed from the
 phases, with the object resting where it was released.

@@ -1,7 +1,7 @@
 """Differentiable planning energies of the method (paper section "Bimanual Planning EBMs").
 
 Each term maps a batch of key-pose tuples to a cost per tuple (N,), in torch, so its
-gradient steers the guided sampler. Weights default to the paper's table (DESIGN 6).
+gradient steers the guided sampler. Weights default to the paper's cost-weight table.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Fixtures of the three tiers, sized around the object's footprint in each pose.
 
-Every fixture is a static geom in the world frame (DESIGN 5). A layout returns the fixtures
+Every fixture is a static geom in the world frame (docs/files.md 2). A layout returns the fixtures
 and the two supports the object rests on: its initial place (left of the handover region,
 x < 0, the holding arm's side) and its target place (x > 0, the receiving arm's side).
 

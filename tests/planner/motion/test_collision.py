@@ -1,4 +1,4 @@
-"""The cell collision checker classifies contacts as DESIGN 9 counts them."""
+"""The cell collision checker classifies contacts as Succ counts them (docs/metrics.md)."""
 
 import numpy as np
 import pytest
