@@ -1,9 +1,15 @@
 """Calibration moves over Zenoh: joint setpoints streamed to the robot side, states logged.
 
-The same protocol the executor uses (docs/protocol.md), through executor.link.RobotLink:
-one session per Streamer, one setpoint per arm per 2 ms period, paced on the wall clock
-(realtime robots) or on the robot's applied seq (the lockstep twin, at most `window`
-ahead). Every state of every arm is logged with its robot time by a StateLog.
+One streamer: a `Streamer` streams through the executor's own stream
+(`executor.stream.Stream`, what `executor.run.execute` uses for a plan): the same protocol
+(docs/protocol.md) through executor.link.RobotLink, one setpoint per arm per 2 ms period
+(P.PERIOD_S), paced by link.robot_side.Pacer (realtime robots, on the stream's injected
+clock, inside link.robot_side.RealtimeMode) or by the robot's applied seq (the lockstep twin,
+at most `cfg.window` ahead), with the executor's checks and the limits of one ExecConfig
+(default `ExecConfig()`, the executor's own: a state older than 50 ms realtime or 2 s
+lockstep, a tracking error over 0.05 rad, a robot in HOLD or FAULT or gone). A caller that
+needs other limits passes its own ExecConfig. Every state of every arm is logged with its
+robot time by a StateLog.
 """
 
 from __future__ import annotations
@@ -15,10 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from executor.link import P, RobotLink
+from executor.stream import Abort, ExecConfig, Stream, connect
 
 DT = P.PERIOD_S  #: [s]
-LOCKSTEP_STALE_S = 10.0  #: [s] lockstep: the twin may be descheduled on a busy machine
-REALTIME_STALE_S = 0.2  #: [s] realtime: a robot that applies nothing this long is gone
 
 
 class StreamError(RuntimeError):
@@ -81,30 +86,50 @@ def min_jerk(q0: np.ndarray, q1: np.ndarray, duration: float):
 
 
 class Streamer:
-    """One streaming session to every arm of a link. Use as a context manager (sends END)."""
+    """Calibration's moves on the executor's stream (executor.stream.Stream) to every arm of
+    a link; its checks raise StreamError. Use as a context manager (sends END).
 
-    def __init__(self, link: RobotLink, ready_timeout: float = 10.0, window: int = 3):
-        problem = link.wait_ready(ready_timeout)
-        if problem:
-            raise StreamError(problem)
-        link.query_info()
-        self.link, self.arms, self.window = link, list(link.arms), window
-        clocks = {a: (L.info.clock if L.info else "realtime") for a, L in link.arms.items()}
-        self.lockstep = all(c == "lockstep" for c in clocks.values())
+    cfg: the stream's limits (default ExecConfig(), the executor's). clock, sleep: the
+    stream's clock (the link's arrival times and the realtime Pacer are on it) and the
+    Pacer's sleep (None: time.sleep)."""
+
+    def __init__(
+        self, link: RobotLink, cfg: ExecConfig | None = None, clock=time.monotonic, sleep=None
+    ):
+        self.cfg = ExecConfig() if cfg is None else cfg
+        try:
+            lockstep = connect(link, self.cfg)
+        except Abort as e:
+            raise StreamError(str(e)) from None
+        self.link, self.arms, self.lockstep = link, list(link.arms), lockstep
         self.vmax = {
             a: (L.info.limits.vmax if L.info else P.ur12e_limits().vmax)
             for a, L in link.arms.items()
         }
         link.declare_alive()
-        self.q = {a: link.arms[a].state.q.copy() for a in self.arms}
-        self.t0 = {a: link.arms[a].state.t for a in self.arms}
-        self.k = 0
+        #: the executor's stream: its q_cmd starts at each arm's measured q
+        self.stream = Stream(link, self.cfg, lockstep, clock=clock, sleep=sleep)
+        #: every setpoint sent per arm: (seq, robot t [s], q (6,), qd (6,))
         self.sent: dict[str, list[tuple[int, float, np.ndarray, np.ndarray]]] = {
             a: [] for a in self.arms
         }
-        self._wall0 = time.monotonic()
-        self.stale_s = LOCKSTEP_STALE_S if self.lockstep else REALTIME_STALE_S
         self.ended = False
+        self.stream.__enter__()  # realtime: RealtimeMode, then the Pacer
+
+    @property
+    def q(self) -> dict[str, np.ndarray]:
+        """{arm: (6,)} the last commanded q."""
+        return self.stream.q_cmd
+
+    @property
+    def k(self) -> int:
+        """The last sent seq."""
+        return self.stream.k
+
+    @property
+    def t0(self) -> dict[str, float]:
+        """{arm: robot time [s]} of seq 0."""
+        return self.stream.t0_robot
 
     def __enter__(self) -> Streamer:
         return self
@@ -113,51 +138,21 @@ class Streamer:
         self.end()
 
     # --- one period ---------------------------------------------------------------------
-    def _pace(self) -> None:
-        if not self.lockstep:
-            deadline = self._wall0 + self.k * DT
-            now = time.monotonic()
-            if deadline > now:
-                time.sleep(deadline - now)
-            return
-        k, L, sid, w = self.k, self.link, self.link.session_id, self.window
-
-        def ready() -> bool:
-            return k < w or all(
-                x.state.session == sid and x.state.applied_seq >= k - w for x in L.arms.values()
-            )
-
-        if not L.wait_for(ready, self.stale_s):
-            raise StreamError(f"the robot side applied nothing for {self.stale_s:.1f} s")
-
-    def _check(self) -> None:
-        for a in self.arms:
-            L = self.link.arms[a]
-            if not L.alive:
-                raise StreamError(f"robot '{a}' vanished (liveliness lost)")
-            s = L.state
-            if s.session != self.link.session_id:
-                if self.k > 50:
-                    raise StreamError(f"robot '{a}' did not join the stream")
-                continue
-            if s.mode in (P.Mode.HOLD, P.Mode.FAULT) or s.faults:
-                raise StreamError(
-                    f"robot '{a}' reports mode {P.Mode(s.mode).name}, "
-                    f"faults {P.describe_faults(s.faults)}"
-                )
-
-    def send(self, q: dict | None = None, qd: dict | None = None, end: bool = False) -> None:
+    def send(self, q: dict | None = None, qd: dict | None = None) -> None:
         """One setpoint per arm (arms not in q hold their last one, zero velocity)."""
-        self._pace()
-        self._check()
-        self.k += 1
+        st = self.stream
+        if q is not None:
+            for a in self.arms:
+                if a in q:
+                    st.q_cmd[a] = np.asarray(q[a], float).copy()
+        v = {a: np.asarray(qd[a], float) for a in self.arms if a in qd} if qd else None
+        try:
+            st.send(v)
+        except Abort as e:
+            raise StreamError(str(e)) from None
         for a in self.arms:
-            if q is not None and a in q:
-                self.q[a] = np.asarray(q[a], float).copy()
-            v = np.zeros(6) if qd is None or a not in qd else np.asarray(qd[a], float)
-            t = self.t0[a] + self.k * DT
-            self.link.send_servo(a, self.k, t, self.q[a], v, end=end)
-            self.sent[a].append((self.k, t, self.q[a].copy(), v.copy()))
+            vel = np.zeros(6) if v is None or a not in v else v[a].copy()
+            self.sent[a].append((st.k, st.t0_robot[a] + st.k * DT, st.q_cmd[a].copy(), vel))
 
     # --- moves --------------------------------------------------------------------------
     def move(self, q_goal: dict, speed: float = 0.25, amax: float = 2.0) -> None:
@@ -173,17 +168,16 @@ class Streamer:
         for i in range(n):
             q = {a: tr[1][i] for a, tr in traj.items()}
             self.send(q, {a: tr[2][i] for a, tr in traj.items()})
+        self.stream.collect_young()  # realtime: between moves, as the executor between phases
 
     def hold(self, seconds: float) -> None:
         for _ in range(int(round(seconds / DT))):
             self.send()
 
     def end(self) -> None:
-        """The last setpoint (END): the robots hold where they are; idempotent."""
+        """The last setpoint (END, the executor's final hold): the robots hold where they
+        are; leaves realtime mode; idempotent."""
         if self.ended:
             return
         self.ended = True
-        try:
-            self.send(end=True)
-        except StreamError:
-            pass
+        self.stream.__exit__(None, None, None)

@@ -4,7 +4,8 @@
 1. waits for every arm's liveliness and state and reads its info (realtime or lockstep);
 2. refuses to start when the measured q differs from the plan's start by more than
    `cfg.start_tol` [rad];
-3. streams one setpoint per arm every 2 ms: realtime on a drift-free monotonic schedule,
+3. streams one setpoint per arm every 2 ms through `executor.stream.Stream` (the one
+   streamer; calibration's moves use it too): realtime on a drift-free monotonic schedule,
    lockstep as fast as the twin applies them (at most `cfg.window` setpoints ahead);
    arms a phase does not name hold their last setpoint;
 4. runs gripper phases: sends the command, keeps streaming hold setpoints, waits until the
@@ -15,7 +16,8 @@
    `cfg.track_err_max`, a dropped object or a gripper timeout, and then sends a final hold
    setpoint (the robots also hold when the executor's token goes).
 
-Realtime, the 500 Hz loop does only what cannot wait (docs/realtime.md): it waits with
+Realtime, the 500 Hz loop does only what cannot wait (docs/realtime.md): it enters
+link.robot_side.RealtimeMode (as the twin server and the bridges do), waits with
 link.robot_side.Pacer (sleep, then spin to the deadline), checks, sends and hands one row to
 the recorder (a copy into preallocated buffers; the Rerun work runs in the recorder's own
 thread). The garbage collector is frozen after set-up and disabled while streaming (young
@@ -28,7 +30,6 @@ track_err_rad).
 
 from __future__ import annotations
 
-import gc
 import sys
 import time
 from dataclasses import dataclass, field
@@ -36,78 +37,20 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from executor.link import RobotLink
+from executor.stream import (  # noqa: F401 (re-exported: the executor's public names)
+    DT,
+    RECEIVE_GRACE_S,
+    RING,
+    STALL_S,
+    Abort,
+    ExecConfig,
+    Series,
+    SetpointRing,
+    Stream,
+    connect,
+)
 from link import protocol as P
-from link.robot_side import Pacer, RealtimeMode
 from planner.plan import Plan
-
-DT = P.PERIOD_S
-RING = 1024  #: setpoints kept per arm for the tracking check (2 s; a state is never older)
-#: [s] realtime: after the stream's own loop woke more than STALL_S late (this process was
-#: descheduled: a busy or virtualised machine), a state that looks older than the limit is
-#: judged only once the receive path had up to RECEIVE_GRACE_S to deliver what arrived
-#: meanwhile. The states queued behind the stall are not old; without the grace a 60 ms stall
-#: of the executor itself read as "state of 'left' is 65 ms old" while the twin was fine.
-#: The same holds for the first check after the realtime set-up (`RealtimeMode.enter`: a
-#: full collection that held the GIL; before this, 2 of 3 realtime `make sim` runs on a busy
-#: host aborted at once with "state of 'right' is 214-366 ms old").
-#: A robot that really went silent is still stale after the grace (at most 5 ms later).
-STALL_S = 2 * P.PERIOD_S
-RECEIVE_GRACE_S = 0.005
-_ZERO6 = np.zeros(6)
-_ZERO6.flags.writeable = False
-
-
-class Series:
-    """A float series in a preallocated array (doubles when full): no object per append."""
-
-    def __init__(self, n: int = 4096):
-        self._a = np.empty(max(int(n), 16))
-        self.n = 0
-
-    def add(self, x: float) -> None:
-        if self.n == len(self._a):
-            self._a = np.concatenate([self._a, np.empty(len(self._a))])
-        self._a[self.n] = x
-        self.n += 1
-
-    def values(self) -> np.ndarray:
-        return self._a[: self.n].copy()
-
-
-class SetpointRing:
-    """The last RING setpoints of one arm by seq (preallocated; what the tracking check and
-    the recorder compare a state with: the setpoint its applied_seq names)."""
-
-    def __init__(self, n: int = RING):
-        self.seq = np.full(n, -1, dtype=np.int64)
-        self.q = np.zeros((n, 6))
-
-    def put(self, seq: int, q) -> None:
-        i = seq % len(self.seq)
-        self.seq[i] = seq
-        self.q[i] = q
-
-    def get(self, seq: int) -> np.ndarray | None:
-        i = seq % len(self.seq)
-        return self.q[i] if self.seq[i] == seq else None
-
-
-@dataclass
-class ExecConfig:
-    start_tol: float = 0.01  #: [rad] max |q_measured - plan start| to start
-    track_err_max: float = 0.05  #: [rad] max |q_measured - q_applied_setpoint| per joint
-    stale_s: float = 0.05  #: [s] realtime: abort when an arm's state is older than this
-    stale_lockstep_s: float = 2.0  #: [s] lockstep: the twin may be descheduled on a busy box
-    ready_timeout: float = 15.0  #: [s] wait for the robots' liveliness and state
-    gripper_timeout: float = 4.0  #: [s] stream time allowed for one gripper command
-    gripper_settle_s: float = 0.2  #: [s] hold still after a gripper reports done
-    window: int = 3  #: lockstep: setpoints sent ahead of the last applied one
-    progress_every: float = 2.0  #: [s] of stream time between progress lines (0: none)
-    rt_priority: bool = True  #: realtime: SCHED_FIFO / lower nice where permitted
-
-
-class Abort(Exception):
-    """Execution stopped; str() is the one-line reason."""
 
 
 @dataclass
@@ -153,8 +96,9 @@ def _progress(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-class _Stream:
-    """State of one streaming run (internal)."""
+class _Stream(Stream):
+    """The stream of one plan (internal): executor.stream.Stream plus the plan's phases,
+    the recorder's row per period and the progress lines."""
 
     def __init__(
         self,
@@ -165,112 +109,14 @@ class _Stream:
         lockstep: bool,
         clock=time.monotonic,
     ):
-        self.plan, self.link, self.cfg, self.rec = plan, link, cfg, recorder
-        self.lockstep = lockstep
-        self.clock = clock  #: the link's arrival times (state_wall) are on this clock
-        self.arms = list(link.arms)
-        self.k = 0  # last sent seq
-        self.t0_robot = {a: link.arms[a].state.t for a in self.arms}
-        self.q_cmd = {a: np.asarray(plan.q_start[a], float).copy() for a in self.arms}
-        self.sent_q = {a: SetpointRing() for a in self.arms}  # seq -> q
-        self.max_err = dict.fromkeys(self.arms, 0.0)
-        self.held = dict.fromkeys(self.arms, False)  # arm holds the object (after a grip)
-        self.pacer = None if lockstep else Pacer(DT, max_late=10**9, clock=clock)
-        self.late_now = 0.0  #: [s] realtime: how late this period's wait returned
-        self.stall_graces = 0  #: realtime: stale-looking states re-judged after a stall
-        self.paused_s = 0.0  #: [s] realtime: this process's own pause before the next check
-        n = int(plan.duration / DT) + 4096
-        self.lateness, self.ages, self.errs = Series(n), Series(n), Series(n)
-        self._d = np.zeros(6)  # scratch for the tracking error
-        self.stale_s = cfg.stale_lockstep_s if lockstep else cfg.stale_s
+        n = int(plan.duration / DT)
+        super().__init__(link, cfg, lockstep, q_start=plan.q_start, n_ticks=n, clock=clock)
+        self.plan, self.rec = plan, recorder
         self.phase_i = 0
         self.t_plan = 0.0
         self.next_progress = cfg.progress_every
-        self.dropped = False
-        self.window = cfg.window
-        self.join_ticks = 50  # setpoints within which every robot must join the session
 
-    # --- checks -----------------------------------------------------------------------------
-    def _receive_after_stall(self, L, now: float) -> float:
-        """The stream's own loop woke late: give the receive path up to RECEIVE_GRACE_S to
-        deliver a state that arrived after `now`; returns the time the age is judged at."""
-        self.stall_graces += 1
-        self.link.wait_for(lambda: L.state_wall > now, RECEIVE_GRACE_S)
-        return self.clock()
-
-    def check(self) -> None:
-        now = self.clock()
-        worst_age = worst_err = 0.0
-        for a in self.arms:
-            L = self.link.arms[a]
-            if not L.alive:
-                raise Abort(f"robot '{a}' vanished (liveliness {self.link.prefix}/{a}/alive lost)")
-            age = now - L.state_wall
-            if age > self.stale_s and max(self.late_now, self.paused_s) > STALL_S:
-                age = self._receive_after_stall(L, now) - L.state_wall
-            worst_age = max(worst_age, age)
-            if age > self.stale_s:
-                lim = self.stale_s * 1000
-                raise Abort(f"state of '{a}' is {age * 1000:.0f} ms old (limit {lim:.0f} ms)")
-            s = L.state
-            if s.session != self.link.session_id:
-                if self.k > self.join_ticks:
-                    raise Abort(
-                        f"robot '{a}' did not start this session (mode {P.Mode(s.mode).name}, "
-                        f"faults {P.describe_faults(s.faults)})"
-                    )
-                continue
-            if s.mode in (P.Mode.HOLD, P.Mode.FAULT) or s.faults & ~int(P.Fault.CLAMPED):
-                raise Abort(
-                    f"robot '{a}' reports mode {P.Mode(s.mode).name}, "
-                    f"faults {P.describe_faults(s.faults)}"
-                )
-            q_sp = self.sent_q[a].get(s.applied_seq)
-            if q_sp is not None:
-                d = self._d
-                np.subtract(s.q, q_sp, out=d)
-                err = float(np.abs(d, out=d).max())
-                worst_err = max(worst_err, err)
-                self.max_err[a] = max(self.max_err[a], err)
-                if err > self.cfg.track_err_max:
-                    raise Abort(
-                        f"tracking error of '{a}' {err:.3f} rad > {self.cfg.track_err_max} rad"
-                    )
-            if self.held[a] and not s.gripper_flags & P.GripperFlag.HELD:
-                self.dropped = True
-                raise Abort(f"object dropped by '{a}' (gripper no longer holds it)")
-        self.paused_s = 0.0
-        self.ages.add(worst_age)
-        self.errs.add(worst_err)
-
-    # --- one period -------------------------------------------------------------------------
-    def pace(self) -> None:
-        if self.pacer is not None:
-            self.late_now = self.pacer.wait()
-            self.lateness.add(self.late_now)
-            return
-        k, L, sid, w = self.k, self.link, self.link.session_id, self.window
-        ok = L.wait_for(
-            lambda: (
-                k < max(w, 1)
-                or any(not x.alive for x in L.arms.values())
-                or all(
-                    x.state.session == sid and x.state.applied_seq >= k - w for x in L.arms.values()
-                )
-            ),
-            self.stale_s,
-        )
-        if not ok:
-            raise Abort(f"lockstep: the robot side applied nothing for {self.stale_s:.1f} s")
-
-    def send(self, qd: dict | None = None) -> None:
-        self.pace()
-        self.check()
-        self.k += 1
-        for a in self.arms:
-            v = _ZERO6 if qd is None or a not in qd else qd[a]
-            self.link.send_servo(a, self.k, self.t0_robot[a] + self.k * DT, self.q_cmd[a], v)
-            self.sent_q[a].put(self.k, self.q_cmd[a])
+    def after_send(self) -> None:
         if self.rec is not None:
             self.rec.tick(self)
         t_s = self.k * DT
@@ -337,14 +183,6 @@ class _Stream:
             object_pose=L.objects[1].get("object") if L.objects else None,
         )
 
-    def hold(self) -> None:
-        """The final setpoint: the last commanded q, flagged END (the robot holds there)."""
-        k = self.k + 1
-        for a in self.arms:
-            if self.link.arms[a].alive:
-                t = self.t0_robot[a] + k * DT
-                self.link.send_servo(a, k, t, self.q_cmd[a], np.zeros(6), end=True)
-
 
 def _snapshot_names(plan: Plan) -> dict[int, str]:
     """Phase index -> snapshot name: pick (first grip), handover (a grip by the other arm
@@ -369,13 +207,11 @@ def execute(plan: Plan, link: RobotLink, cfg: ExecConfig | None = None, recorder
     cfg = cfg or ExecConfig()
     wall0 = time.monotonic()
     res = Result(ok=False, reason="")
-    problem = link.wait_ready(cfg.ready_timeout)
-    if problem:
-        res.reason = problem
+    try:
+        lockstep = connect(link, cfg)
+    except Abort as e:
+        res.reason = str(e)
         return res
-    link.query_info()
-    clocks = {a: (L.info.clock if L.info else "realtime") for a, L in link.arms.items()}
-    lockstep = all(c == "lockstep" for c in clocks.values())
     res.clock = "lockstep" if lockstep else "realtime"
     for a, L in link.arms.items():
         d = float(np.max(np.abs(L.state.q - plan.q_start[a])))
@@ -390,42 +226,32 @@ def execute(plan: Plan, link: RobotLink, cfg: ExecConfig | None = None, recorder
     snaps = _snapshot_names(plan)
     if recorder is not None:
         recorder.begin(st)
-    rt = None if lockstep else RealtimeMode(cfg.rt_priority)
-    try:
-        if rt is not None:
-            t_setup = st.clock()
-            res.priority = rt.enter()
-            _progress(f"  {res.priority}")
-            st.pacer = Pacer(DT, max_late=10**9, clock=st.clock)  # starts after the set-up
-            # the set-up (a full collection holds the GIL for up to a few 100 ms on a busy
-            # machine) paused the receive path too: the first check gives it the grace
-            st.paused_s = st.clock() - t_setup
-        for i, ph in enumerate(plan.phases):
-            st.phase_i = i
-            if ph.is_motion:
-                st.motion(ph)
-            else:
-                st.gripper(ph)
-            if i in snaps:
-                res.snapshots.append(st.snapshot(snaps[i]))
-            if rt is not None:
-                gc.collect(1)  # young objects only, between phases (the rest is frozen)
-        # settle: stream holds for a moment so the final state reflects the last setpoint
-        for _ in range(int(0.1 / DT)):
-            st.send()
-        res.ok, res.reason = True, "completed"
-    except Abort as e:
-        res.abort_wall = time.time()
-        res.reason = str(e)
-        res.abort_phase = plan.phases[st.phase_i].name if plan.phases else ""
-    except KeyboardInterrupt:
-        res.abort_wall = time.time()
-        res.reason = "interrupted (Ctrl-C)"
-        res.interrupted = True
-    finally:
-        st.hold()
-        if rt is not None:
-            rt.leave()
+    with st:  # realtime: RealtimeMode, then the Pacer; on the way out the final hold
+        try:
+            if not lockstep:
+                res.priority = st.priority
+                _progress(f"  {res.priority}")
+            for i, ph in enumerate(plan.phases):
+                st.phase_i = i
+                if ph.is_motion:
+                    st.motion(ph)
+                else:
+                    st.gripper(ph)
+                if i in snaps:
+                    res.snapshots.append(st.snapshot(snaps[i]))
+                st.collect_young()  # young objects only, between phases (the rest is frozen)
+            # settle: stream holds for a moment so the final state reflects the last setpoint
+            for _ in range(int(0.1 / DT)):
+                st.send()
+            res.ok, res.reason = True, "completed"
+        except Abort as e:
+            res.abort_wall = time.time()
+            res.reason = str(e)
+            res.abort_phase = plan.phases[st.phase_i].name if plan.phases else ""
+        except KeyboardInterrupt:
+            res.abort_wall = time.time()
+            res.reason = "interrupted (Ctrl-C)"
+            res.interrupted = True
     res.object_dropped = st.dropped
     res.ticks = st.k
     res.stream_time_s = st.k * DT

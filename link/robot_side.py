@@ -290,26 +290,33 @@ SWITCH_INTERVAL_S = 0.0005  #: [s] realtime: the GIL is handed over at least thi
 
 
 class RealtimeMode:
-    """What a process looks like while its 500 Hz loop runs (the executor streaming, the UR
-    bridge): priority raised where permitted (`RtPriority`, if `priority`), the set-up's
-    objects frozen out of the garbage collector, the collector disabled (if `disable_gc`:
-    the caller collects young objects where it has time), a short GIL switch interval.
-    `enter()` returns RtPriority's one-line note; `leave()` undoes it all."""
+    """What a process looks like while its 500 Hz loop runs: the one realtime set-up of the
+    project, used by the executor's stream (executor.stream.Stream, for plans and for
+    calibration), the twin server's realtime loop and the UR bridge's loop. Priority raised
+    where permitted (`RtPriority`, if `priority`), the set-up's objects frozen out of the
+    garbage collector, the collector disabled (if `disable_gc`: the caller collects young
+    objects where it has time), a short GIL switch interval.
+
+    A context manager (`with RealtimeMode() as rt:`; `rt.note` is RtPriority's one line),
+    or `enter()` (returns the note) and `leave()`, which undoes it all."""
 
     def __init__(self, priority: bool = True, disable_gc: bool = True):
         self.prio = RtPriority() if priority else None
         self.disable_gc = disable_gc
         self.switch = sys.getswitchinterval()
+        self.note = ""  #: what priority it got (one line), once entered
 
     def enter(self) -> str:
         note = "realtime priority: off"
         if self.prio is not None:
             note = self.prio.raise_().note
+        self.switch = sys.getswitchinterval()
         gc.collect()
         gc.freeze()  # the set-up's objects are never scanned again
         if self.disable_gc:
             gc.disable()
         sys.setswitchinterval(SWITCH_INTERVAL_S)
+        self.note = note
         return note
 
     def leave(self) -> None:
@@ -318,3 +325,10 @@ class RealtimeMode:
         gc.unfreeze()
         if self.prio is not None:
             self.prio.restore()
+
+    def __enter__(self) -> RealtimeMode:
+        self.enter()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.leave()

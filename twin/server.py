@@ -12,9 +12,10 @@ Clocks:
   it runs the missed steps back to back, at most CATCHUP_MAX per batch, and counts them; the
   states go out once per batch, right after the physics and before anything else. A period
   without a new setpoint extrapolates the last one briefly, then holds it without velocity
-  feed-forward (TwinArm.no_setpoint). The loop runs with SCHED_FIFO (or a lower nice value)
-  where the system allows it, with the garbage collector frozen after set-up and collections
-  only in idle time (docs/realtime.md).
+  feed-forward (TwinArm.no_setpoint). The loop runs inside link.robot_side.RealtimeMode, the
+  set-up the bridges and the executor's stream use: SCHED_FIFO (or a lower nice value) where
+  the system allows it, the garbage collector frozen after set-up and collections only in
+  idle time, a short GIL switch interval (docs/realtime.md).
 - lockstep: while an executor streams, the physics advances only with setpoints: each
   setpoint (one per arm) moves simulated time by its t minus the previous setpoint's t
   (at least one step). Deterministic and as fast as the CPU allows. With no setpoints for
@@ -34,7 +35,7 @@ import time
 import numpy as np
 
 from link import protocol as P
-from link.robot_side import ArmServer, Pacer, Reading, RtPriority
+from link.robot_side import ArmServer, Pacer, Reading, RealtimeMode
 from link.secure import SecureConfig, open_secure_session
 from link.zenoh_cfg import DEFAULT_ENDPOINT, DEFAULT_LEASE_MS, open_session
 from twin.cell import ARMS
@@ -283,18 +284,12 @@ class TwinServer:
         if exit_with_parent:
             threading.Thread(target=self._watch_parent, args=(os.getppid(),), daemon=True).start()
         if not self.lockstep:
-            prio = RtPriority().raise_() if self.rt_priority else None
-            self.priority_note = prio.note if prio else "realtime priority: off"
-            print(f"twin: {self.priority_note}", file=sys.stderr, flush=True)
-            gc.collect()
-            gc.freeze()  # the set-up's objects are never scanned again
-            gc.disable()  # collections only between periods with time to spare
-            try:
+            # the bridges' and the executor's realtime set-up (collections only between
+            # periods with time to spare: the loop's GC_EVERY)
+            with RealtimeMode(self.rt_priority) as rt:
+                self.priority_note = rt.note
+                print(f"twin: {self.priority_note}", file=sys.stderr, flush=True)
                 self._realtime_loop()
-            finally:
-                gc.enable()
-                if prio is not None:
-                    prio.restore()
             return
         last_active = 0.0
         while not self.stop_event.is_set():

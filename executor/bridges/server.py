@@ -13,9 +13,9 @@ on setpoints stopping, on the executor's token gone, on a hold command, on a rob
 
 `serve()` is the 500 Hz loop: initPeriod, read the robot, apply, publish, waitPeriod on a
 drift-free schedule (see `PeriodClock`). It runs as the executor's and the twin's loops do
-(docs/realtime.md): SCHED_FIFO or a lower nice value for its thread and Zenoh's where
-permitted (one line on stderr says what it got), the set-up's objects frozen out of the
-garbage collector, a short GIL switch interval.
+(docs/realtime.md), inside the same link.robot_side.RealtimeMode: SCHED_FIFO or a lower
+nice value for its thread and Zenoh's where permitted (one line on stderr says what it got),
+the set-up's objects frozen out of the garbage collector, a short GIL switch interval.
 """
 
 from __future__ import annotations
@@ -140,12 +140,9 @@ class PeriodClock:
 
 def serve(server: BridgeArmServer, diag_pub, stop: threading.Event) -> PeriodClock:
     """The bridge loop until `stop` is set."""
-    rt = RealtimeMode(disable_gc=False)  # long-running: the collector stays on
-    print(f"bridge {server.arm}: {rt.enter()}", file=sys.stderr, flush=True)
-    try:
+    with RealtimeMode(disable_gc=False) as rt:  # long-running: the collector stays on
+        print(f"bridge {server.arm}: {rt.note}", file=sys.stderr, flush=True)
         return _serve(server, diag_pub, stop)
-    finally:
-        rt.leave()
 
 
 def _serve(server: BridgeArmServer, diag_pub, stop: threading.Event) -> PeriodClock:
