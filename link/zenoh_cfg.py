@@ -1,4 +1,4 @@
-"""Zenoh session configs for embedded runs (DESIGN.md section 8, NOTES-ecosystem 1 and 10).
+"""Zenoh session configs for embedded runs (docs/protocol.md; docs/libraries.md 1 and 4).
 
 Peer mode, explicit endpoints, multicast and gossip scouting off (sessions on one machine
 otherwise find each other by multicast), and a short transport lease so that a frozen node

@@ -1,6 +1,6 @@
 """Robotiq 2F gripper through the Robotiq URCap's socket on the UR controller (port 63352).
 
-ur_rtde 1.6.5's Python wheel has no Robotiq class (NOTES-ecosystem section 8), so this is a
+ur_rtde 1.6.5's Python wheel has no Robotiq class (docs/libraries.md section 3), so this is a
 small client for the URCap's ASCII protocol: `SET VAR value [VAR value ...]\\n` answered by
 `ack`, `GET VAR\\n` answered by `VAR value`. Variables used (all 0-255):
 

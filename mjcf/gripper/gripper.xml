@@ -16,7 +16,7 @@
       <default class="g_collision">
         <geom group="3" density="0" rgba="0.9 0.4 0.2 0.3" condim="3" friction="0.8 0.005 0.0001"/>
       </default>
-      <!-- finger pads: the contact settings that held friction grasps (NOTES-ecosystem 11) -->
+      <!-- finger pads: the contact settings that held friction grasps (docs/libraries.md 5) -->
       <default class="pad">
         <geom type="box" size="0.004 0.01 0.02" group="3" density="0" priority="1"
               friction="1 0.005 0.0001" condim="4" solref="0.004 1"

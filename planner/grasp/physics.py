@@ -1,6 +1,6 @@
 """Physics re-check of grasps in MuJoCo: close, lift, rotate and shake under gravity.
 
-Scene: grasp.scene (gripper on a mocap body, object free, NOTES-ecosystem §11 contact
+Scene: grasp.scene (gripper on a mocap body, object free, docs/libraries.md §5 contact
 settings, timestep 2 ms, implicitfast, elliptic cone, impratio 100). Sequence per grasp:
 fingers at the pre-grasp opening, gravity off, squeeze for `close_s`; gravity on, hold; lift
 0.2 m; rotate the hand 90 deg about world x and back, then about world y and back (so gravity

@@ -2,7 +2,7 @@
 
 The object body frame is its centre of mass (the frame of GraspObject); its geoms are the
 convex parts as mesh geoms. The gripper comes from mjcf/gripper/gripper.xml (attached under
-the prefix `g/`), so the pad contact settings of NOTES-ecosystem §11 hold unchanged.
+the prefix `g/`), so the pad contact settings of docs/libraries.md §5 hold unchanged.
 """
 
 from __future__ import annotations

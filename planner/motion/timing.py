@@ -1,7 +1,7 @@
 """Time-parameterisation of joint paths with TOPP-RA, sampled at 500 Hz and verified.
 
 TOPP-RA enforces its limits only at gridpoints, and its spline deviates from the
-piecewise-linear waypoints (NOTES-ecosystem 6): the samples are checked against the limits
+piecewise-linear waypoints (docs/libraries.md 2): the samples are checked against the limits
 afterwards, and the limits are tightened and the path re-timed when a sample exceeds them.
 """
 

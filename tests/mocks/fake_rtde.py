@@ -1,7 +1,7 @@
 """A fake of ur_rtde 1.6.5's `rtde_control` / `rtde_receive` for tests (no robot, no wheel).
 
 Module-level `RTDEControlInterface` and `RTDEReceiveInterface` with the method names of the
-real wheel (NOTES-ecosystem section 8): `servoJ` takes its six arguments positionally only,
+real wheel (docs/libraries.md section 3): `servoJ` takes its six arguments positionally only,
 `initPeriod` returns a `datetime.timedelta` (pybind11's steady_clock time point) and
 `waitPeriod(t)` sleeps until `t + 1/frequency`. Both interfaces of one hostname share one
 simulated arm whose joints follow the servoJ target with a first-order response (`tau`).
