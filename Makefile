@@ -10,7 +10,7 @@ export MUJOCO_GL ?= egl
 export PYTHONDONTWRITEBYTECODE := 1
 
 .DEFAULT_GOAL := help
-.PHONY: help install test lint format sim review snapshots twin-bench train-ik ik-bench \
+.PHONY: help install test lint format build sim review snapshots twin-bench train-ik ik-bench \
         train-grasp grasp-bench select-bench motion-bench exec-bench bridge-bench bench-table bench benchmarks calibration-bench clean
 
 help: ## show this help
@@ -36,6 +36,10 @@ format: $(STAMP) ## apply ruff format and safe fixes
 test: lint ## lint + the whole test suite (what CI runs)
 	$(PY) -m pytest -q
 
+build: $(STAMP) ## the wheel and the sdist -> dist/ (the wheel ships mjcf/ and the checkpoints)
+	rm -rf build dist
+	$(PY) -m build --no-isolation --outdir dist .
+
 sim: $(STAMP) ## plan and execute TASK (cup, t_brick, bridge_brick or a path); FAST=1 for lockstep
 	$(PY) -m executor sim $(TASK) $(if $(filter 1,$(FAST)),--lockstep,) $(SIM_ARGS)
 
@@ -49,47 +53,47 @@ review: $(STAMP) ## open the latest run's recording (viewer servers on 127.0.0.1
 .PHONY: soak
 SOAK_S ?= 600
 soak: $(STAMP) ## soak: SOAK_S s of repeated lockstep and realtime plans -> results/soak.*
-	$(PY) -m executor.soak --duration $(SOAK_S) --out results/soak
+	$(PY) -m benchmarks.soak --duration $(SOAK_S) --out results/soak
 
 snapshots: $(STAMP) ## render docs/snapshots/<task>.png for the built-in tasks
 	for t in cup t_brick bridge_brick; do $(PY) -m twin snapshot $$t -o docs/snapshots/$$t.png; done
 
 twin-bench: $(STAMP) ## real-time factor of the twin -> results/twin_bench.*
-	$(PY) -m twin bench --out results/twin_bench
+	$(PY) -m benchmarks.twin_rtf --out results/twin_bench
 
 train-ik: $(STAMP) ## generate IK data and train SubnetIK (<= 30 min)
 	$(PY) -m planner.kinematics.train
 
 ik-bench: $(STAMP) ## IK benchmark -> results/ik_bench.*
-	$(PY) -m planner.kinematics.bench
+	$(PY) -m benchmarks.ik
 
 train-grasp: $(STAMP) ## generate grasp data and train the grasp prior (<= 60 min)
 	$(PY) -m planner.grasp.train
 
 grasp-bench: $(STAMP) ## grasp prior benchmark -> results/grasp_bench.*
-	$(PY) -m planner.grasp.bench
+	$(PY) -m benchmarks.grasp
 
 select-bench: $(STAMP) ## selection modes vs ReorientBot -> results/select_bench.*
-	$(PY) -m planner.selection.bench
+	$(PY) -m benchmarks.selection
 
 motion-bench: $(STAMP) ## motion on selection-approved tuples: success, Traj/bound, Dur/optimal, jerk, time -> results/motion_bench.*
-	$(PY) -m planner.motion.bench
+	$(PY) -m benchmarks.motion
 
 exec-bench: $(STAMP) ## streaming jitter and latency over Zenoh -> results/exec_bench.*
-	$(PY) -m executor.bench
+	$(PY) -m benchmarks.exec
 
 bridge-bench: $(STAMP) ## the UR bridge's 500 Hz loop under the executor, on the ur_rtde fake, idle and with a CPU hog -> results/bridge_bench.*
-	$(PY) -m executor.bridge_bench
+	$(PY) -m benchmarks.bridge
 
 bench-table: $(STAMP) ## the paper's configurations end to end on the 3 built-in tasks -> results/bench_builtin.*
-	$(PY) -m executor.paper_bench
+	$(PY) -m benchmarks.paper
 
 QUICK ?= 0
 bench: $(STAMP) ## every configuration over the 60-task suite, resumable (QUICK=1: 12 tasks; RAY_ADDRESS for a cluster) -> results/bench.*
-	$(PY) -m executor.suite_bench $(if $(filter 1,$(QUICK)),--quick --out results/bench_quick,) $(BENCH_ARGS)
+	$(PY) -m benchmarks.suite $(if $(filter 1,$(QUICK)),--quick --out results/bench_quick,) $(BENCH_ARGS)
 
 calibration-bench: $(STAMP) ## registration and servo identification on the twin -> results/calibration_bench.*
-	$(PY) -m calibration.bench
+	$(PY) -m benchmarks.calib
 
 benchmarks: twin-bench ik-bench grasp-bench select-bench motion-bench exec-bench bridge-bench bench-table bench ## every benchmark above
 
@@ -100,4 +104,4 @@ suite: $(STAMP) ## regenerate the 60-task suite (mjcf/tasks/suite), check it, re
 	$(PY) -m twin.suite sheet -o docs/suite.png
 
 clean: ## remove caches (keeps .venv)
-	rm -rf .pytest_cache .ruff_cache build *.egg-info
+	rm -rf .pytest_cache .ruff_cache build dist *.egg-info

@@ -1,10 +1,10 @@
 """The k-ablation of the method (its appendix figure): full mode with k = 1..10 guided steps
 over the suite, end to end, plotted.
 
-    python -m executor.ablation [--quick] [--ks 1 2 ... 10] [--seeds 1] [--workers 2]
+    python -m benchmarks.ablation [--quick] [--ks 1 2 ... 10] [--seeds 1] [--workers 2]
         [--out results/k_ablation]      -> results/k_ablation.{json,md,png} (+ .runs.jsonl)
 
-Each point is a configuration `full:k=<k>` of the suite sweep (executor.suite_bench: same
+Each point is a configuration `full:k=<k>` of the suite sweep (benchmarks.suite: same
 runs, same journal, resumable); the plot shows, against k, Traj delta, CF, Succ % and
 Exec % (with their Wilson 95 % intervals), the grasp confidences and contact areas, the
 regrasp cost and the selection time.
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from executor.suite_bench import suite_tasks, sweep
+from benchmarks.suite import suite_tasks, sweep
 
 PANELS = (
     ("traj_delta_rad", "Traj Δ [rad]"),
@@ -87,7 +87,7 @@ PAPER_APPENDIX = {
 
 def appendix(tasks, args, cmd: str) -> int:
     """Smoothness gradient through SubnetIK vs the analytic IK by finite differences vs none."""
-    from executor.suite_bench import markdown
+    from benchmarks.suite import markdown
     from twin.files import atomic_write
 
     out = args.out if args.out != "results/k_ablation" else "results/appendix_ik"
@@ -112,7 +112,7 @@ def main(argv=None) -> int:
     from twin.files import atomic_write
     from twin.task import SUITE_DIR, TaskError
 
-    ap = argparse.ArgumentParser(prog="python -m executor.ablation", description=__doc__)
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.ablation", description=__doc__)
     ap.add_argument("--suite", default=str(SUITE_DIR))
     ap.add_argument("--quick", action="store_true", help="4 tasks per tier")
     ap.add_argument("--ks", type=int, nargs="+", default=list(range(1, 11)))
@@ -133,7 +133,7 @@ def main(argv=None) -> int:
     except (TaskError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    cmd = " ".join(["python -m executor.ablation", *(sys.argv[1:] if argv is None else argv)])
+    cmd = " ".join(["python -m benchmarks.ablation", *(sys.argv[1:] if argv is None else argv)])
     if args.appendix:
         return appendix(tasks, args, cmd)
     doc = sweep(tasks, [f"full:k={k}" for k in args.ks], list(range(args.seeds)), args.out,

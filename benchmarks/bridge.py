@@ -32,23 +32,18 @@ from pathlib import Path
 
 import numpy as np
 
-from executor.bench import PLAN_CACHE, Hog, builtin_plan, stolen_s
-from executor.sim import REPO
-from twin.cell import ARMS
-from twin.files import machine, write_results
-
-MOCKS = REPO / "tests" / "mocks"
-if str(MOCKS) not in sys.path:
-    sys.path.insert(0, str(MOCKS))
-
-from bridge_harness import (  # noqa: E402
+from benchmarks import REPO
+from benchmarks.exec import PLAN_CACHE, Hog, builtin_plan, stolen_s
+from tests.mocks.bridge_harness import (
     EXEC,
     BridgeProcess,
     expected_commands,
     kill_tree,
     plan_indices,
 )
-from fake_robotiq import FakeRobotiq  # noqa: E402
+from tests.mocks.fake_robotiq import FakeRobotiq
+from twin.cell import ARMS
+from twin.files import machine, write_results
 
 STOPPED = re.compile(r"bridge (\w+) stopped: .*clamped (\d+), overruns (\d+)")
 TRACK_ERR = 0.3  #: [rad] the fake arm lags more than a UR12e servo (see the docstring)
@@ -189,7 +184,7 @@ def _markdown(doc: dict) -> str:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(
-        prog="python -m executor.bridge_bench", description=__doc__.splitlines()[0]
+        prog="python -m benchmarks.bridge", description=__doc__.splitlines()[0]
     )
     p.add_argument("--runs", type=int, default=5, help="runs per condition (idle, hog)")
     p.add_argument("--no-hog", action="store_true", help="skip the runs with a CPU hog")
@@ -201,7 +196,7 @@ def main(argv=None) -> int:
     plan = builtin_plan("cup", log=_log)
     plan_path = PLAN_CACHE / "cup" / "plan.json"  # where builtin_plan keeps it
     doc = {
-        "command": " ".join(["python -m executor.bridge_bench", *(argv or sys.argv[1:])]),
+        "command": " ".join(["python -m benchmarks.bridge", *(argv or sys.argv[1:])]),
         "date": dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "machine": machine(),
         "rows": [],

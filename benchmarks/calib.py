@@ -1,4 +1,4 @@
-"""`python -m calibration.bench`: calibration accuracy on the twin -> results/calibration_bench.*
+"""`python -m benchmarks.calib`: calibration accuracy on the twin -> results/calibration_bench.*
 
 Registration: the twin served with the right base displaced by DISPLACEMENT, 27 pairs
 collected over Zenoh by `collect --auto`, solved noise-free, with 1 mm RMS noise on every
@@ -24,9 +24,9 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from benchmarks import REPO
 from twin.servo import JointResponse
 
-REPO = Path(__file__).resolve().parent.parent
 #: the right base's true displacement from the nominal config: [m], xyz [deg] about its origin
 DISPLACEMENT = ((0.03, -0.02, 0.015), (1.0, -1.5, 2.5))
 #: a UR-like servo response (tens of ms dead time, 2-3 Hz second-order lag)
@@ -252,7 +252,7 @@ def main(argv=None) -> int:
     from twin.cell import load_cell
     from twin.files import machine, write_results
 
-    ap = argparse.ArgumentParser(prog="python -m calibration.bench", description=__doc__)
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.calib", description=__doc__)
     ap.add_argument("--out", default=str(REPO / "results" / "calibration_bench"))
     ap.add_argument("--seeds", type=int, default=50, help="noise draws")
     args = ap.parse_args(argv)
@@ -264,7 +264,7 @@ def main(argv=None) -> int:
         a = load_cell(cells["nominal"]).T_world_base("right")
         b = load_cell(cells["true"]).T_world_base("right")
     payload = {
-        "command": "python -m calibration.bench"
+        "command": "python -m benchmarks.calib"
         + (f" --seeds {args.seeds}" if args.seeds != 50 else ""),
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
         "machine": machine(f"load avg {os.getloadavg()[0]:.1f}"),

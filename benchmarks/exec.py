@@ -34,9 +34,10 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks import REPO
 from executor.run import DT, ExecConfig, Result
 from executor.session import execute_plan
-from executor.sim import REPO, TwinChild
+from executor.sim import TwinChild
 from planner.plan import SAMPLE_DT, Phase, Plan, PlanError, plan_task, read_plan
 from twin.cell import ARMS, UR12E_VMAX, load_cell
 from twin.files import machine, write_results
@@ -358,7 +359,7 @@ def run_bench(
         + (
             ""
             if runs == 20 and hog and len(tasks) == 3
-            else f" (python -m executor.bench "
+            else f" (python -m benchmarks.exec "
             f"--runs {runs}{'' if hog else ' --no-hog'} --tasks {','.join(tasks)})"
         ),
         "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
@@ -504,7 +505,7 @@ def _markdown(doc: dict, seconds: float, runs: int, tasks, hog: bool) -> str:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(
-        prog="python -m executor.bench", description=__doc__.splitlines()[0]
+        prog="python -m benchmarks.exec", description=__doc__.splitlines()[0]
     )
     p.add_argument("--seconds", type=float, default=10.0, help="[s] swing plan duration")
     p.add_argument("--runs", type=int, default=20, help="realtime runs per task (and with hog)")

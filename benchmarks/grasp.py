@@ -20,17 +20,17 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from benchmarks import REPO
+from planner.grasp.data import DataConfig, generate, objects
+from planner.grasp.labels import GraspLabeler
+from planner.grasp.metrics import auroc, coverage
+from planner.grasp.objects import GraspObject, task_objects
+from planner.grasp.physics import PhysicsChecker
+from planner.grasp.prior import CHECKPOINTS, Discriminator, GraspPrior
 from twin.files import machine, write_results
 from twin.gripper import gripper_geometry
 
-from .data import DataConfig, generate, objects
-from .labels import GraspLabeler
-from .metrics import auroc, coverage
-from .objects import GraspObject, from_trimesh_parts
-from .physics import PhysicsChecker
-from .prior import CHECKPOINTS, Discriminator, GraspPrior
-
-RESULTS = Path(__file__).resolve().parents[2] / "results"
+RESULTS = REPO / "results"
 
 
 def eval_object(prior, disc, obj: GraspObject, cloud, ref_T, lab_T, lab_y, n, seed, rng):
@@ -66,19 +66,6 @@ def eval_object(prior, disc, obj: GraspObject, cloud, ref_T, lab_T, lab_y, n, se
     if lab_T is not None:
         out["lab_conf"] = disc.score(cloud, lab_T)
         out["lab_y"] = lab_y
-    return out
-
-
-def task_objects(names) -> list[tuple[str, GraspObject, np.ndarray]]:
-    """Built-in task objects from twin.task (convex parts in the body frame) and clouds."""
-    from twin.task import load_task
-
-    out = []
-    for name in names:
-        task = load_task(name)
-        obj = from_trimesh_parts(name, task.object_parts(), task.object_mass)
-        cloud, _ = obj.sample_surface(2048, np.random.default_rng(0))
-        out.append((name, obj, cloud))
     return out
 
 
@@ -184,7 +171,7 @@ def main(argv=None) -> None:
         print(f"task {name}: top50 phys {r['top50_physics_precision']:.2f}", flush=True)
     allr = rows[0]
     res = {
-        "command": "python -m planner.grasp.bench " + " ".join(sys.argv[1:]),
+        "command": "python -m benchmarks.grasp " + " ".join(sys.argv[1:]),
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
         "machine": machine(f"torch threads {torch.get_num_threads()}"),
         "git": subprocess.run(

@@ -189,7 +189,7 @@ def main(argv=None) -> int:
     meta = {
         "command": "make ik-bench"
         if not sys.argv[1:]
-        else " ".join(["python -m planner.kinematics.bench"] + sys.argv[1:]),
+        else " ".join(["python -m benchmarks.ik"] + sys.argv[1:]),
         "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
         "machine": machine(),
         "threads": args.threads,

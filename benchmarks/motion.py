@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks import REPO
+from link.resources import SUITE_DIR
 from planner.api import PlanConfig
 from planner.motion import MotionError, build_plan
 from planner.motion.timing import jerk_ratio, optimal_duration
@@ -29,8 +31,7 @@ from planner.plan import SAMPLE_DT
 from twin.files import machine, write_results
 from twin.task import BUILTIN_TASKS
 
-REPO = Path(__file__).resolve().parents[2]
-SUITE = REPO / "mjcf" / "tasks" / "suite"
+SUITE = SUITE_DIR
 #: the method's figures (BiCompoDiff, cuRobo minimum-jerk motion), Table I "full"
 METHOD = {"traj_delta_rad": 4.57, "dur_s": 1.24}
 
@@ -274,7 +275,7 @@ def run_task(task: str, seeds: int, tuples: int, log) -> list[dict]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m planner.motion.bench")
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.motion")
     ap.add_argument("--tasks", nargs="+", default=None, help="default: built-in + suite")
     ap.add_argument("--seeds", type=int, default=3, help="selection seeds per built-in task")
     ap.add_argument("--suite-seeds", type=int, default=1, help="selection seeds per suite task")
@@ -347,7 +348,7 @@ def main(argv=None) -> int:
 
     extra = sys.argv[1:] if argv is None else list(argv)
     command = "make motion-bench" + (
-        f" (python -m planner.motion.bench {' '.join(extra)})" if extra else ""
+        f" (python -m benchmarks.motion {' '.join(extra)})" if extra else ""
     )
     payload = {
         "command": command,

@@ -1,5 +1,5 @@
 """The paper's comparison tables on the built-in tasks: `make bench-table` ->
-results/bench_builtin.json / .md (the 60-task suite: `make bench`, executor.suite_bench).
+results/bench_builtin.json / .md (the 60-task suite: `make bench`, benchmarks.suite).
 
 For every built-in task and seed, each configuration plans end to end and runs in physics:
 
@@ -168,7 +168,7 @@ def markdown(doc: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m executor.paper_bench", description=__doc__)
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.paper", description=__doc__)
     ap.add_argument("--tasks", nargs="+", default=list(BUILTIN_TASKS))
     ap.add_argument("--seeds", type=int, default=8, help="seeds per task and configuration")
     ap.add_argument("--first-seed", type=int, default=0)
@@ -203,7 +203,7 @@ def main(argv=None) -> int:
     doc = {
         "command": "make bench-table"
         if not sys.argv[1:]
-        else " ".join(["python -m executor.paper_bench", *sys.argv[1:]]),
+        else " ".join(["python -m benchmarks.paper", *sys.argv[1:]]),
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
         "machine": machine(f"torch threads {args.threads}"),
         "tasks": args.tasks,

@@ -20,13 +20,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from link.resources import SUITE_DIR
 from planner.selection import MODES, SCENE, SamplerConfig, Selector
 from planner.selection.baseline import ReorientBotBaseline
 from twin.files import machine, write_results
 from twin.task import BUILTIN_TASKS
 
-ROOT = Path(__file__).resolve().parents[2]
-SUITE = ROOT / "mjcf" / "tasks" / "suite"
+SUITE = SUITE_DIR
 
 
 def _finite_mean(v) -> float:
@@ -77,7 +77,7 @@ def summarize(name: str, rs: list[dict], tier: str | None = None) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m planner.selection.bench")
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.selection")
     ap.add_argument("--tasks", nargs="+", default=list(BUILTIN_TASKS))
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--modes", nargs="+", default=[*MODES, SCENE])
@@ -196,7 +196,7 @@ def _write(args, runs: list[dict], modes: list[str]) -> None:
             if rs:
                 rows.append(summarize(mode, rs, tier))
     payload = {
-        "command": "python -m planner.selection.bench " + " ".join(args.argv),
+        "command": "python -m benchmarks.selection " + " ".join(args.argv),
         "merged_with": getattr(args, "merged_from", None),  # runs kept from this command
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
         "machine": machine(f"torch threads {args.threads}"),

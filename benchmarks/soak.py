@@ -29,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from executor.bench import bench_plan
+from benchmarks import REPO
+from benchmarks.exec import bench_plan
 from executor.procs import free_port, stop_process
 from executor.run import ExecConfig
 from executor.session import execute_plan
@@ -38,7 +39,6 @@ from planner.plan import SAMPLE_DT, Phase, Plan
 from twin.cell import UR12E_VMAX
 from twin.files import machine, write_results
 
-REPO = Path(__file__).resolve().parent.parent
 RSS_BOUND_MB = 50.0  #: stated bound on memory growth
 MISSED_BOUND_PCT = 5.0  #: stated bound on missed realtime deadlines
 PLAN_S = 4.0  #: [s] plan length of one run
@@ -238,7 +238,9 @@ def run_soak(
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m executor.soak", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(
+        prog="python -m benchmarks.soak", description=__doc__.splitlines()[0]
+    )
     p.add_argument("--duration", type=float, default=600.0, help="[s] total (default 600)")
     p.add_argument(
         "--realtime-fraction", type=float, default=0.3, help="share on the realtime twin"

@@ -1,11 +1,11 @@
 """`make bench`: every configuration over the reorientation suite, end to end, at scale.
 
-    python -m executor.suite_bench [--suite mjcf/tasks/suite] [--configs full ho ...]
+    python -m benchmarks.suite [--suite mjcf/tasks/suite] [--configs full ho ...]
         [--seeds 1] [--quick] [--workers 2] [--ray ADDRESS] [--out results/bench]
 
 One run = (task, configuration, seed): selection (or the ReorientBot baseline), motion for
 the chosen tuple only, the 2 ms verification and the execution in the twin's physics
-(executor.paper_bench.run_one: the same code as the built-in paper table). Every finished
+(benchmarks.paper.run_one: the same code as the built-in paper table). Every finished
 run is appended as one JSON line to `<out>.runs.jsonl` (flushed and synced), so a sweep that
 is killed loses nothing finished and a rerun skips what is done. Runs go to local worker
 processes (`--workers`) or, with `--ray ADDRESS` (or RAY_ADDRESS), to Ray tasks on an
@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks import REPO
+
 CONFIGS = (
     "scene",
     "full",
@@ -48,7 +50,6 @@ Z95 = 1.959963984540054
 
 
 # --- runs ---------------------------------------------------------------------------------
-REPO = Path(__file__).resolve().parent.parent
 
 
 def _rel(path) -> str:
@@ -100,7 +101,7 @@ def _models(task: str):
 
 
 def failed_run(task: str, config: str, seed: int, note: str, tier: str = "") -> dict:
-    from executor.paper_bench import METRICS
+    from benchmarks.paper import METRICS
 
     row = {k: float("nan") for k in METRICS}
     row.update(task=Path(task).stem, task_path=str(task), tier=tier, config=config, seed=seed)
@@ -113,7 +114,7 @@ def run_task(task: str, config: str, seed: int, pairs: int | None = None) -> dic
     """One run in this process; never raises (an exception becomes a failed run)."""
     import torch
 
-    from executor.paper_bench import run_one
+    from benchmarks.paper import run_one
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
@@ -284,7 +285,7 @@ def wilson(k: int, n: int, z: float = Z95) -> list[float]:
 
 
 def aggregate(name: str, runs: list[dict], **extra) -> dict:
-    from executor.paper_bench import aggregate as paper_aggregate
+    from benchmarks.paper import aggregate as paper_aggregate
 
     row = paper_aggregate(name, runs, **extra)
     n = len(runs)
@@ -534,7 +535,7 @@ def _commit() -> str:
 def main(argv=None) -> int:
     from twin.task import SUITE_DIR, TaskError
 
-    ap = argparse.ArgumentParser(prog="python -m executor.suite_bench", description=__doc__)
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.suite", description=__doc__)
     ap.add_argument("--suite", default=str(SUITE_DIR), help="folder of task files")
     ap.add_argument("--tasks", nargs="+", default=None, help="task files (instead of --suite)")
     ap.add_argument("--quick", action="store_true", help=f"{QUICK_PER_TIER} tasks per tier")
@@ -552,7 +553,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="results/bench")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
-    from executor.paper_bench import parse_config
+    from benchmarks.paper import parse_config
 
     configs = args.configs or list(CONFIGS)
     try:
@@ -574,9 +575,7 @@ def main(argv=None) -> int:
         "make bench" + (" QUICK=1" if args.quick else "")
         if not argv and not sys.argv[1:]
         else (
-            " ".join(
-                ["python -m executor.suite_bench", *(argv if argv is not None else sys.argv[1:])]
-            )
+            " ".join(["python -m benchmarks.suite", *(argv if argv is not None else sys.argv[1:])])
         )
     )
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))

@@ -1,7 +1,12 @@
-"""Twin benchmark: real-time factor of the cell with both arms moving and an object."""
+"""Twin benchmark: real-time factor of the cell with both arms moving and an object.
+
+python -m benchmarks.twin_rtf [--task cup] [--seconds 10] [--out results/twin_bench]
+(`make twin-bench`; formerly `python -m benchmarks.twin_rtf`)
+"""
 
 from __future__ import annotations
 
+import argparse
 import time
 from datetime import UTC, datetime
 from pathlib import Path
@@ -49,3 +54,19 @@ def run_bench(task: str = "cup", seconds: float = 10.0, out: str | Path | None =
         write_results(out, payload, md)
     print(f"real-time factor: {rtf:.1f}x (median of {len(rates)} x {seconds:.0f} s simulated)")
     return payload
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m benchmarks.twin_rtf", description=__doc__.splitlines()[0]
+    )
+    p.add_argument("--task", default="cup")
+    p.add_argument("--seconds", type=float, default=10.0, help="[s] simulated time")
+    p.add_argument("--out", default="results/twin_bench", help="path stem for .json/.md")
+    args = p.parse_args(argv)
+    run_bench(task=args.task, seconds=args.seconds, out=args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

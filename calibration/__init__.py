@@ -7,5 +7,5 @@
 - servo identification: `python -m calibration excite` streams a small excitation and logs
   commanded vs measured joints (calibration.excite), `python -m calibration servo RUN` fits
   each joint's response (calibration.servo_fit) and writes the cell config's `servo:` section;
-- `python -m calibration.bench`: both on the twin -> results/calibration_bench.*.
+- `python -m benchmarks.calib`: both on the twin -> results/calibration_bench.*.
 """

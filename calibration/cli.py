@@ -7,7 +7,6 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 EXIT_OK, EXIT_STOPPED, EXIT_INPUT, EXIT_NO_ROBOT = 0, 1, 2, 3
-REPO = Path(__file__).resolve().parent.parent
 
 
 def error(msg: str, code: int) -> int:
@@ -16,7 +15,9 @@ def error(msg: str, code: int) -> int:
 
 
 def run_dir(kind: str) -> Path:
-    return REPO / "runs" / f"{kind}-{datetime.now(UTC).strftime('%Y%m%d-%H%M%S')}"
+    from link.resources import runs_dir
+
+    return runs_dir() / f"{kind}-{datetime.now(UTC).strftime('%Y%m%d-%H%M%S')}"
 
 
 def add_link_args(p) -> None:

@@ -1,4 +1,4 @@
-# The robot side's secure config: `python -m executor.bridge ur ... --secure deploy/robot.yaml`
+# The robot side's secure config: `python -m executor.bridges ur ... --secure deploy/robot.yaml`
 # or `python -m twin serve TASK --secure deploy/robot.yaml` (docs/deploy.md).
 # It listens with user/password authentication and the cell's ACL (link/secure.py):
 # `executor` may command the arms, `viewer` may only subscribe and query, nothing else.

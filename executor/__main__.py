@@ -94,13 +94,14 @@ def _sim(args) -> int:
     if args.plan is None:  # plan first, into the run folder
         from pathlib import Path
 
-        from executor.sim import REPO, stamp
+        from executor.sim import stamp
+        from link.resources import runs_dir
         from planner.api import PlanConfig, plan
         from twin.cell import CellConfigError
         from twin.task import TaskError
 
         name = Path(args.task).stem
-        args.out = args.out or str(REPO / "runs" / f"{name}-{stamp()}")
+        args.out = args.out or str(runs_dir() / f"{name}-{stamp()}")
         cfg = PlanConfig(mode=args.mode, seed=args.seed, pairs=args.pairs, k=args.k,
                          mcmc=args.mcmc)  # fmt: skip
         try:

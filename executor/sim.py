@@ -26,10 +26,10 @@ from executor.session import (
     result_summary,
     stamp,
 )
+from link.resources import runs_dir, work_dir
 from planner.plan import PlanError, read_plan
 from twin.files import atomic_write
 
-REPO = Path(__file__).resolve().parent.parent
 TWIN_START_TIMEOUT = 90.0  #: [s] a busy machine builds the scene slowly
 
 
@@ -56,7 +56,7 @@ class TwinChild:
         ]
         self._log = open(log_path, "w")  # noqa: SIM115 (closed in stop)
         self.proc = subprocess.Popen(
-            cmd, cwd=REPO, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True
+            cmd, cwd=work_dir(), stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True
         )
 
     def wait_ready(self, timeout: float = TWIN_START_TIMEOUT) -> str | None:
@@ -138,7 +138,7 @@ def run_sim(
         _err(str(e))
         return EXIT_INPUT
     task = str(task_obj.path)
-    out = Path(out) if out else REPO / "runs" / f"{task_obj.name}-{stamp()}"
+    out = Path(out) if out else runs_dir() / f"{task_obj.name}-{stamp()}"
     (out / "snapshots").mkdir(parents=True, exist_ok=True)
     _copy_plan(Path(plan_path), out)
     clock = "lockstep" if lockstep else "realtime"

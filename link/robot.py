@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-UR12E_XML = Path(__file__).resolve().parent.parent / "mjcf" / "ur12e" / "ur12e.xml"
+from link.resources import UR12E_XML
+
 VELOCITY_NUMERIC = "ur12e_velocity_limit"
 _BODIES = ("shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link")
 _BODIES += ("wrist_3_link",)

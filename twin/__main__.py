@@ -1,8 +1,7 @@
-"""Twin command line: snapshot, view, bench (and serve, from the execution layer).
+"""Twin command line: snapshot, view (and serve, from the execution layer).
 
 python -m twin snapshot TASK -o out.png [--camera NAME]
 python -m twin view TASK
-python -m twin bench [--seconds 10] [--out results/twin_bench]
 """
 
 from __future__ import annotations
@@ -42,13 +41,6 @@ def _view(args) -> int:
     return 0
 
 
-def _bench(args) -> int:
-    from twin.bench import run_bench
-
-    run_bench(task=args.task, seconds=args.seconds, out=args.out)
-    return 0
-
-
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m twin", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -63,11 +55,6 @@ def main(argv=None) -> int:
     v = sub.add_parser("view", help="interactive viewer (needs a display)")
     v.add_argument("task")
     v.set_defaults(fn=_view)
-    b = sub.add_parser("bench", help="real-time factor of the twin")
-    b.add_argument("--task", default="cup")
-    b.add_argument("--seconds", type=float, default=10.0, help="[s] simulated time")
-    b.add_argument("--out", default="results/twin_bench", help="path stem for .json/.md")
-    b.set_defaults(fn=_bench)
     try:
         from twin.server import add_serve_parser  # the execution layer adds `serve`
 

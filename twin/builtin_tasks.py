@@ -14,10 +14,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from twin.cell import MJCF_DIR
+from link.resources import TASK_DIR
 from twin.poses import axis_angle_to_quat, quat_mul, quat_to_mat
 
-TASK_DIR = MJCF_DIR / "tasks"
 OBJ_RGBA = {
     "cup": "0.85 0.25 0.2 1",
     "t_brick": "0.95 0.65 0.1 1",

@@ -12,12 +12,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from link.resources import DEFAULT_CELL, resource_path
 from link.robot import ur12e
 from twin.poses import pose_to_T
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-MJCF_DIR = REPO_ROOT / "mjcf"
-DEFAULT_CELL = MJCF_DIR / "cell" / "cell.yaml"
 CELL_ENV = "BICELL_CELL"  #: environment variable: the cell config to use instead of DEFAULT_CELL
 ARMS = ("left", "right")
 #: The UR12e description (UR10e kinematics, UR's published DH table and limits), read from
@@ -167,7 +165,7 @@ def load_cell(path: str | Path | None = None) -> CellConfig:
     d = _vec(d, 3, path, "handover.direction")
     if np.linalg.norm(d) < 1e-9:
         raise CellConfigError(f"{path}: handover direction is zero")
-    model = REPO_ROOT / _get(grip, "model", path, "gripper.")
+    model = resource_path(_get(grip, "model", path, "gripper."))
     return CellConfig(
         path=path,
         arms=arms,

@@ -13,7 +13,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-GRIPPER_XML = Path(__file__).resolve().parent.parent / "mjcf" / "gripper" / "gripper.xml"
+from link.resources import GRIPPER_XML
+
 FINGERS = ("finger_left", "finger_right")
 
 

@@ -12,10 +12,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from twin.cell import ARMS, JOINT_NAMES, MJCF_DIR, CellConfig, load_cell
+from link.resources import CELL_XML, UR12E_XML
+from twin.cell import ARMS, JOINT_NAMES, CellConfig, load_cell
 from twin.task import Task, load_task
 
-UR12E_XML = MJCF_DIR / "ur12e" / "ur12e.xml"
 #: contype/conaffinity bits of the twin's pad contact grid (`grid_pad_contacts`): the default
 #: bit 1 for everything else, PAD_BIT on the whole pads, GRID_BIT between the grid cells and
 #: the object's mesh parts
@@ -26,7 +26,6 @@ FOOT_BIT = 8
 FOOT_RADIUS = 0.001  #: [m]
 FOOT_MIN_FACET = 1e-4  #: [m^2] hull facets that get feet: those an object can rest on
 FOOT_MAX = 64  #: feet per mesh part at most (the largest facets first)
-CELL_XML = MJCF_DIR / "cell" / "cell.xml"
 TABLE_GEOM = "table"
 
 

@@ -16,11 +16,9 @@ import mujoco
 import numpy as np
 import trimesh
 
-from twin.cell import MJCF_DIR
+from link.resources import SUITE_DIR, TASK_DIR
 from twin.poses import pose_to_T
 
-TASK_DIR = MJCF_DIR / "tasks"
-SUITE_DIR = TASK_DIR / "suite"  #: the generated reorientation suite (python -m twin.suite)
 BUILTIN_TASKS = ("cup", "t_brick", "bridge_brick")
 #: elements that make something in the scene move or deform: never allowed in a task file
 _DEFORMABLE = ("composite", "flexcomp", "flex")

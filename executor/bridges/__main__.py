@@ -1,6 +1,6 @@
 """Bridge command line (docs/bridge.md).
 
-python -m executor.bridge ur --arm left --robot-ip IP [--listen ENDPOINT]
+python -m executor.bridges ur --arm left --robot-ip IP [--listen ENDPOINT]
     [--gripper robotiq|none] [--dry-run] [--lookahead 0.1] [--gain 300] [--secure robot.yaml]
 
 Exit codes: 0 stopped (Ctrl-C / SIGTERM), 1 the robot connection failed while serving,
@@ -24,7 +24,7 @@ def _parser() -> argparse.ArgumentParser:
     from link.zenoh_cfg import DEFAULT_ENDPOINT, DEFAULT_LEASE_MS
 
     p = argparse.ArgumentParser(
-        prog="python -m executor.bridge", description=__doc__.split("\n")[0]
+        prog="python -m executor.bridges", description=__doc__.split("\n")[0]
     )
     sub = p.add_subparsers(dest="robot", required=True)
     u = sub.add_parser("ur", help="a UR12e through ur_rtde (RTDE 500 Hz, servoJ)")

@@ -14,15 +14,16 @@ import pickle
 import time
 from dataclasses import asdict, dataclass
 from multiprocessing import Pool
-from pathlib import Path
 
 import numpy as np
+
+from link.resources import work_dir
 
 from .labels import GraspLabeler, antipodal_candidates
 from .objects import GraspObject, make_family_set
 from .physics import PhysicsChecker
 
-CACHE = Path(__file__).resolve().parents[2] / "data" / "cache"
+CACHE = work_dir() / "data" / "cache"  #: the training data cache (link.resources.work_dir)
 
 
 @dataclass(frozen=True)

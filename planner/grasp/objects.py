@@ -282,6 +282,19 @@ def from_trimesh_parts(name: str, meshes: list[trimesh.Trimesh], mass: float) ->
     return GraspObject(name, "task", parts, float(mass), v.max(0) - v.min(0))
 
 
+def task_objects(names) -> list[tuple[str, GraspObject, np.ndarray]]:
+    """Built-in task objects from twin.task (convex parts in the body frame) and clouds."""
+    from twin.task import load_task
+
+    out = []
+    for name in names:
+        task = load_task(name)
+        obj = from_trimesh_parts(name, task.object_parts(), task.object_mass)
+        cloud, _ = obj.sample_surface(2048, np.random.default_rng(0))
+        out.append((name, obj, cloud))
+    return out
+
+
 def make_family_set(n: int, seed: int, prefix: str = "obj") -> list[GraspObject]:
     """n instances cycling over FAMILIES with per-instance seeds derived from `seed`."""
     ss = np.random.SeedSequence(seed).generate_state(n)

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from link.resources import checkpoints
 from twin.files import atomic_save_torch
 
 from . import representation as rep
@@ -21,7 +22,7 @@ from .networks import GraspDiscriminatorNet, NetConfig, NoisePredictor
 from .scheduler import DDPMScheduler
 from .validate import check_cloud, check_poses
 
-CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
+CHECKPOINTS = checkpoints(__package__)  #: this package's data folder (link.resources)
 PRIOR_CKPT = CHECKPOINTS / "grasp_prior.pt"
 DISC_CKPT = CHECKPOINTS / "grasp_discriminator.pt"
 POINT_SCALE = 0.1  #: [m] cloud coordinates are divided by this before the encoder

@@ -98,7 +98,7 @@ def main(argv=None) -> None:
     torch.set_num_threads(1)
     from PIL import Image
 
-    from .bench import task_objects
+    from .objects import task_objects
 
     [(name, obj, cloud)] = task_objects([args.task])
     T = GraspPrior.load().sample(cloud, args.n, args.seed)

@@ -8,13 +8,14 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
+from link.resources import checkpoints
 from planner.kinematics._validate import check_joints, check_poses
 from planner.kinematics.limits import Q_MAX, Q_MIN, nearest_in_range_torch
 from planner.kinematics.network import SubnetConfig, SubnetMLP
 from planner.kinematics.pose import pose9d
 from planner.kinematics.refine import fk_refine
 
-DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "subnetik.pt"
+DEFAULT_CHECKPOINT = checkpoints(__package__) / "subnetik.pt"  #: package data (link.resources)
 
 
 class SubnetIKResult(NamedTuple):

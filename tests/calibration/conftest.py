@@ -1,13 +1,8 @@
 """Fixtures for calibration: cell configs in a temp folder (helpers in cal_helpers.py)."""
 
-import sys
-from pathlib import Path
-
 import pytest
 
-from calibration.bench import make_cells
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # cal_helpers
+from benchmarks.calib import make_cells
 
 
 @pytest.fixture(scope="session")

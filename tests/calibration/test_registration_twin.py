@@ -6,10 +6,10 @@ import shutil
 
 import numpy as np
 import pytest
-from cal_helpers import run_cli
 
-from calibration.bench import served_twin
+from benchmarks.calib import served_twin
 from calibration.rigid import rot_deg
+from tests.calibration.cal_helpers import run_cli
 from twin.cell import load_cell
 
 pytestmark = pytest.mark.slow

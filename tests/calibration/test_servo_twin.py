@@ -5,9 +5,9 @@ streamed and logged over Zenoh (`excite`), the fit written into a copy of the no
 import shutil
 
 import pytest
-from cal_helpers import run_cli
 
-from calibration.bench import KNOWN_SERVO, served_twin
+from benchmarks.calib import KNOWN_SERVO, served_twin
+from tests.calibration.cal_helpers import run_cli
 from twin.cell import load_cell
 
 pytestmark = pytest.mark.slow

@@ -1,10 +1,10 @@
-"""Run functions injected into executor.suite_bench.sweep by the tests (importable by the
+"""Run functions injected into benchmarks.suite.sweep by the tests (importable by the
 spawned worker processes): a cheap synthetic run, and one that kills its worker process."""
 
 import os
 from pathlib import Path
 
-from executor.suite_bench import failed_run
+from benchmarks.suite import failed_run
 
 
 def synthetic_run(task: str, config: str, seed: int, pairs=None) -> dict:

@@ -10,10 +10,10 @@ from where it started (not at the task's target). Beside each plan a small selec
 from __future__ import annotations
 
 import numpy as np
-from grasp_scripts import arm_ik, grasp_cup
 from scipy.interpolate import CubicSpline
 
 from planner.plan import SAMPLE_DT, Phase, Plan, task_hash, write_plan
+from tests.twin.grasp_scripts import arm_ik, grasp_cup
 from twin.cell import UR12E_VMAX
 from twin.sim import Twin
 
@@ -161,7 +161,7 @@ def _wrap_near(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
 def _ik_any(tw, arm, T, seeds, ref=None) -> np.ndarray:
     """IK from several seeds (plus a grid of wrist variants of the first); the solution
     closest (joints wrapped) to `ref` (default: the first seed)."""
-    from twin.numik import solve_site_ik
+    from tests.twin.numik import solve_site_ik
 
     ix = tw.scene.arms[arm]
     ref = seeds[0] if ref is None else ref

@@ -1,17 +1,13 @@
 """The UR bridge end to end: the executor streams the cup plan over Zenoh (loopback, peer
 mode, scouting off) to two bridge processes (left, right) running on the ur_rtde fake."""
 
-import sys
 from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-for p in (HERE.parent / "mocks", HERE, HERE.parent / "twin"):
-    if str(p) not in sys.path:
-        sys.path.insert(0, str(p))
-
-from bridge_harness import (  # noqa: E402
+from executor.bridges.server import MAX_LATE
+from planner.plan import read_plan
+from tests.mocks.bridge_harness import (
     LOADED_BOX,
     BridgeProcess,
     expected_commands,
@@ -19,10 +15,9 @@ from bridge_harness import (  # noqa: E402
     match_plan,
     run_executor,
 )
-from fake_robotiq import FakeRobotiq  # noqa: E402
+from tests.mocks.fake_robotiq import FakeRobotiq
 
-from executor.bridges.server import MAX_LATE  # noqa: E402
-from planner.plan import read_plan  # noqa: E402
+HERE = Path(__file__).resolve().parent
 
 
 def _stopped(err: str, arm: str) -> str:

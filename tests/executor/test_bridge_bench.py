@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from executor.bridge_bench import _markdown, _summary, walk_plan
+from benchmarks.bridge import _markdown, _summary, walk_plan
 
 
 def test_walk_counts_superseded_and_off_plan_targets_exactly():

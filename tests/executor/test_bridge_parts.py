@@ -1,7 +1,6 @@
 """Bridge parts in-process: clamping on the ur_rtde fake (its call log fixture), the
 Robotiq URCap client against the fake socket server, the drift-free period clock."""
 
-import sys
 import threading
 import time
 from contextlib import contextmanager
@@ -10,22 +9,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from executor.bridges.gripper import NoGripper
+from executor.bridges.robotiq import GripperError, RobotiqConfig, RobotiqGripper
+from executor.bridges.server import BridgeArmServer, PeriodClock, serve
+from executor.bridges.ur import ServoParams, UrArm
+from link import protocol as P
+from link.zenoh_cfg import open_session
+from tests.mocks import fake_rtde
+from tests.mocks.bridge_harness import RawClient, free_port, stream
+from tests.mocks.fake_robotiq import FakeRobotiq
+from tests.mocks.fake_rtde import rtde_call_log  # noqa: F401 (the reusable fixture)
+
 HERE = Path(__file__).resolve().parent
-for p in (HERE.parent / "mocks", HERE):
-    if str(p) not in sys.path:
-        sys.path.insert(0, str(p))
-
-import fake_rtde  # noqa: E402
-from bridge_harness import RawClient, free_port, stream  # noqa: E402
-from fake_robotiq import FakeRobotiq  # noqa: E402
-from fake_rtde import rtde_call_log  # noqa: E402, F401 (the reusable fixture)
-
-from executor.bridges.gripper import NoGripper  # noqa: E402
-from executor.bridges.robotiq import GripperError, RobotiqConfig, RobotiqGripper  # noqa: E402
-from executor.bridges.server import BridgeArmServer, PeriodClock, serve  # noqa: E402
-from executor.bridges.ur import ServoParams, UrArm  # noqa: E402
-from link import protocol as P  # noqa: E402
-from link.zenoh_cfg import open_session  # noqa: E402
 
 
 @contextmanager

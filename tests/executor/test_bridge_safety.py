@@ -16,12 +16,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-HERE = Path(__file__).resolve().parent
-for p in (HERE.parent / "mocks", HERE, HERE.parent / "twin"):
-    if str(p) not in sys.path:
-        sys.path.insert(0, str(p))
-
-from bridge_harness import (  # noqa: E402
+from link import protocol as P
+from link.robot_side import RtPriority
+from planner.plan import read_plan, write_plan
+from tests.mocks.bridge_harness import (
     LOADED_BOX,
     REPO,
     BridgeProcess,
@@ -31,9 +29,7 @@ from bridge_harness import (  # noqa: E402
     stream,
 )
 
-from link import protocol as P  # noqa: E402
-from link.robot_side import RtPriority  # noqa: E402
-from planner.plan import read_plan, write_plan  # noqa: E402
+HERE = Path(__file__).resolve().parent
 
 EVENT_STOP_S = 0.02  #: [s] stated: servoStop within one period of a violation / loss / stop;
 #: asserted with slack for a loaded test box (measured ~2-4 ms)
@@ -249,10 +245,10 @@ def test_dry_run_never_calls_servoj(cup_plan_path, tmp_path):
 
 def _bridge_cli(args, env_fake=None, timeout=30, fake=False):
     """The bridge's command line (fake: with the ur_rtde fake injected, fake_bridge.py)."""
-    from bridge_harness import FAKE_BRIDGE
-    from fake_rtde import env_for
+    from tests.mocks.bridge_harness import FAKE_BRIDGE
+    from tests.mocks.fake_rtde import env_for
 
-    entry = [str(FAKE_BRIDGE)] if fake else ["-m", "executor.bridge"]
+    entry = FAKE_BRIDGE if fake else ["-m", "executor.bridges"]
     cmd = [sys.executable, *entry, "ur", "--arm", "left"] + args
     env = env_for(Path("/dev/null"), **(env_fake or {}))
     t = time.monotonic()
@@ -278,7 +274,7 @@ def _bridge_cli(args, env_fake=None, timeout=30, fake=False):
     ids=["closed-port", "remote-off", "rtde-refused", "rtde-timeout", "no-urcap", "bad-lookahead"],
 )
 def test_connection_errors_are_one_line_and_fast(args, fake, rc, text):
-    from bridge_harness import free_port
+    from tests.mocks.bridge_harness import free_port
 
     closed = str(free_port())
     args = [closed if a == "{closed}" else a for a in args] + ["--robot-ip", "127.0.0.1"]

@@ -8,9 +8,9 @@ import time
 
 import numpy as np
 import pytest
-from exec_helpers import REPO, TwinProcess
 
 from planner.plan import read_plan, write_plan
+from tests.executor.exec_helpers import REPO, TwinProcess
 
 EXEC = [sys.executable, "-m", "executor"]
 
@@ -88,7 +88,7 @@ def test_refuses_wrong_start(cup_plan_path, twin_lockstep, tmp_path):
 
 
 def test_no_robot_is_a_clear_error(cup_plan_path):
-    from exec_helpers import free_port
+    from tests.executor.exec_helpers import free_port
 
     cmd = EXEC + [
         "run",

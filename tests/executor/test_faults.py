@@ -19,16 +19,12 @@ import numpy as np
 import pytest
 import zenoh
 
+from executor.procs import free_port, stop_process
+from link import protocol as P
+from link.zenoh_cfg import open_session
+from tests.mocks.secure_cell import SecureClient, hostile_messages, write_cell_configs
+
 HERE = Path(__file__).resolve().parent
-for _p in (HERE.parent / "mocks", HERE):
-    if str(_p) not in sys.path:
-        sys.path.insert(0, str(_p))
-
-from secure_cell import SecureClient, hostile_messages, write_cell_configs  # noqa: E402
-
-from executor.procs import free_port, stop_process  # noqa: E402
-from link import protocol as P  # noqa: E402
-from link.zenoh_cfg import open_session  # noqa: E402
 
 REPO = HERE.parent.parent
 RERUN = Path(sys.executable).parent / "rerun"
@@ -320,7 +316,7 @@ def test_a_secure_config_that_cannot_be_used_is_one_line(cell, tmp_path, cup_pla
             [
                 sys.executable,
                 "-m",
-                "executor.bridge",
+                "executor.bridges",
                 "ur",
                 "--arm",
                 "left",
@@ -340,7 +336,7 @@ def test_a_secure_config_that_cannot_be_used_is_one_line(cell, tmp_path, cup_pla
 def test_secure_bridge_refuses_strangers_and_a_takeover(cell, tmp_path):
     """The UR bridge (on the ur_rtde fake) with --secure: no session without credentials;
     the owner's setpoints reach servoJ, a second executor's never do."""
-    from bridge_harness import LOADED_BOX, BridgeProcess, kill_tree
+    from tests.mocks.bridge_harness import LOADED_BOX, BridgeProcess, kill_tree
 
     extra = ["--gripper", "none", "--secure", str(cell.robot), *LOADED_BOX]  # 0.5 s timeout
     bridge = BridgeProcess("left", tmp_path, extra=extra)

@@ -3,7 +3,7 @@
 import json
 import math
 
-from executor.paper_bench import METRICS, aggregate, main, markdown
+from benchmarks.paper import METRICS, aggregate, main, markdown
 
 
 def _run(planned, succ, exec_, traj=float("nan"), cf=0):

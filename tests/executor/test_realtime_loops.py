@@ -1,7 +1,6 @@
 """The realtime loops' pacing on a fake clock: the twin server's catch-up after a stall
 (bounded batches, counted), and the executor's preallocated series and setpoint ring."""
 
-import sys
 import threading
 from pathlib import Path
 from types import SimpleNamespace
@@ -9,12 +8,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "mocks"))
-from fake_arm import FakeClock  # noqa: E402
-
-from executor.run import RING, Series, SetpointRing  # noqa: E402
-from link.robot_side import Pacer  # noqa: E402
-from twin.server import CATCHUP_MAX, TwinServer  # noqa: E402
+from executor.run import RING, Series, SetpointRing
+from link.robot_side import Pacer
+from tests.mocks.fake_arm import FakeClock
+from twin.server import CATCHUP_MAX, TwinServer
 
 DT = 0.002
 
@@ -228,7 +225,7 @@ def test_the_first_check_after_the_realtime_set_up_gives_the_receive_path_its_gr
 def test_stolen_cpu_time_is_the_steal_column_of_proc_stat(tmp_path):
     import os
 
-    from executor.bench import stolen_s
+    from benchmarks.exec import stolen_s
 
     f = tmp_path / "stat"
     f.write_text("cpu  1430161 298979 204687 469132 1701 0 11463 9588 0 0\ncpu0 1 2 3\n")
@@ -240,9 +237,8 @@ def test_stolen_cpu_time_is_the_steal_column_of_proc_stat(tmp_path):
 
 def test_the_exec_bench_counts_completions_by_the_cpu_time_stolen_during_each_run():
     import json
-    from pathlib import Path
 
-    from executor.bench import _markdown
+    from benchmarks.exec import _markdown
 
     doc = json.loads((Path(__file__).resolve().parents[2] / "results/exec_bench.json").read_text())
     for r in doc["rows"][3:]:

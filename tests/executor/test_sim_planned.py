@@ -13,7 +13,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from exec_helpers import TwinProcess
+
+from tests.executor.exec_helpers import TwinProcess
 
 ROOT = Path(__file__).resolve().parents[2]
 

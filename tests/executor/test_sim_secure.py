@@ -6,9 +6,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+from tests.mocks.secure_cell import write_cell_configs
+
 ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "tests" / "mocks"))
-from secure_cell import write_cell_configs  # noqa: E402
 
 
 def test_an_authenticated_executor_runs_make_sim_end_to_end(cup_handover_plan_path, tmp_path):

@@ -1,4 +1,4 @@
-"""The soak benchmark, shortened: both parts run, results/soak-style files with DESIGN 11
+"""The soak benchmark, shortened: both parts run, results/soak-style files with docs/results.md
 keys are written (the 10-minute figures come from `make soak`)."""
 
 import json
@@ -11,7 +11,7 @@ REPO = Path(__file__).resolve().parent.parent.parent
 
 def test_a_short_soak_writes_its_results(tmp_path):
     out = tmp_path / "soak"
-    cmd = [sys.executable, "-m", "executor.soak", "--duration", "2", "--plan-seconds", "2.5"]
+    cmd = [sys.executable, "-m", "benchmarks.soak", "--duration", "2", "--plan-seconds", "2.5"]
     p = subprocess.run(
         cmd + ["--out", str(out)], cwd=REPO, capture_output=True, text=True, timeout=240
     )
@@ -31,6 +31,6 @@ def test_a_short_soak_writes_its_results(tmp_path):
 
 
 def test_bad_soak_arguments_are_one_line():
-    cmd = [sys.executable, "-m", "executor.soak", "--duration", "0"]
+    cmd = [sys.executable, "-m", "benchmarks.soak", "--duration", "0"]
     p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr

@@ -10,9 +10,9 @@ import time
 from pathlib import Path
 
 import pytest
-from bench_helpers import crashing_run, synthetic_run
 
-from executor.suite_bench import Journal, run_key, suite_tasks, sweep, wilson
+from benchmarks.suite import Journal, run_key, suite_tasks, sweep, wilson
+from tests.executor.bench_helpers import crashing_run, synthetic_run
 from twin.task import SUITE_DIR
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -34,11 +34,11 @@ def test_quick_takes_four_tasks_per_tier():
 
 @pytest.fixture(scope="module")
 def killed_then_resumed(tmp_path_factory):
-    """python -m executor.suite_bench on 2 tasks x 2 configurations, killed after its first
+    """python -m benchmarks.suite on 2 tasks x 2 configurations, killed after its first
     finished run, then run again to the end, then once more."""
     out = tmp_path_factory.mktemp("bench") / "bench"
     jsonl = out.with_name("bench.runs.jsonl")
-    cmd = [sys.executable, "-m", "executor.suite_bench", *ARGS, "--out", str(out)]
+    cmd = [sys.executable, "-m", "benchmarks.suite", *ARGS, "--out", str(out)]
     p = subprocess.Popen(cmd + ["--workers", "1"], cwd=ROOT, start_new_session=True,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     deadline = time.monotonic() + 300
@@ -137,7 +137,7 @@ def test_synthetic_rows_aggregate(tmp_path):
 
 
 def test_k_ablation_plot_from_synthetic_runs(tmp_path):
-    from executor.ablation import plot
+    from benchmarks.ablation import plot
 
     doc = sweep([tmp_path / "t.xml"], ["full:k=1", "full:k=3"], [0], tmp_path / "k", workers=1,
                 fn=synthetic_run, progress=False)  # fmt: skip
@@ -146,7 +146,7 @@ def test_k_ablation_plot_from_synthetic_runs(tmp_path):
 
 
 def test_config_overrides_are_parsed_and_bad_ones_refused():
-    from executor.paper_bench import parse_config
+    from benchmarks.paper import parse_config
 
     c = parse_config("full:k=5,mcmc=2")
     assert (c.mode, c.k, c.mcmc) == ("full", 5, 2)
@@ -157,7 +157,7 @@ def test_config_overrides_are_parsed_and_bad_ones_refused():
 
 
 def test_paired_compares_only_the_runs_both_configurations_planned():
-    from executor.suite_bench import markdown, paired
+    from benchmarks.suite import markdown, paired
 
     def run(c, t, d, planned=True):
         return {"config": c, "task_path": t, "seed": 0, "planned": planned,
@@ -179,7 +179,7 @@ def test_paired_compares_only_the_runs_both_configurations_planned():
 def test_workers_exit_when_the_sweep_is_killed(tmp_path):
     """SIGKILL of the sweep process alone (not its group): its worker processes exit too."""
     out = tmp_path / "bench"
-    cmd = [sys.executable, "-m", "executor.suite_bench", *ARGS, "--out", str(out)]
+    cmd = [sys.executable, "-m", "benchmarks.suite", *ARGS, "--out", str(out)]
     p = subprocess.Popen(cmd + ["--workers", "1"], cwd=ROOT, start_new_session=True,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     children_file = Path(f"/proc/{p.pid}/task/{p.pid}/children")
@@ -206,7 +206,7 @@ def test_workers_exit_when_the_sweep_is_killed(tmp_path):
 def test_each_run_gets_a_fresh_worker_process():
     """OMPL's random sequence is per process: a worker reused across runs would plan a run
     differently depending on the runs before it. Three runs on one worker: three processes."""
-    from executor.suite_bench import _pool
+    from benchmarks.suite import _pool
 
     pool = _pool(1)
     try:

@@ -5,10 +5,10 @@ import struct
 
 import numpy as np
 import pytest
-from fake_arm import HOME
 
 from link import protocol as P
 from link.arm_core import DRAIN_ABOVE, DRAIN_AFTER, HARD_BACKLOG_FACTOR, ArmCore
+from tests.mocks.fake_arm import HOME
 
 DT = 0.001953125  # 1/512 s: exact in binary, so times add up without rounding
 TIMEOUT = 0.0625  # 32 * DT

@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
-from fake_arm import FakeClock
 
 from link.robot import RobotDescriptionError, read_description, ur12e
 from link.robot_side import Pacer
+from tests.mocks.fake_arm import FakeClock
 
 
 def test_pacer_deadlines_are_drift_free_and_it_reanchors_when_hopelessly_late():

@@ -4,10 +4,10 @@ priority's one-line note when the system refuses it."""
 import os
 
 import pytest
-from fake_arm import FakeClock
 
 from link import robot_side
 from link.robot_side import Pacer, RtPriority
+from tests.mocks.fake_arm import FakeClock
 
 PERIOD = 0.002
 

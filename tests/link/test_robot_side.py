@@ -6,11 +6,11 @@ import threading
 import time
 
 import numpy as np
-from exec_helpers import RawClient, free_port
 
 from link import protocol as P
 from link.robot_side import ArmServer, Reading, run_realtime
 from link.zenoh_cfg import open_session
+from tests.executor.exec_helpers import RawClient, free_port
 
 
 class FakeArm:

@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fake_arm import FakeArm
 
 from executor.procs import free_port
 from link import protocol as P
@@ -23,6 +22,7 @@ from link.secure import (
     make_credentials,
     open_secure_session,
 )
+from tests.mocks.fake_arm import FakeArm
 
 REPO = Path(__file__).resolve().parent.parent.parent
 

@@ -1,8 +1,8 @@
 """Test helpers for the UR bridge: bridge subprocesses on the ur_rtde fake, a raw client.
 
 Everything on loopback with fresh ports; Zenoh peer mode with scouting off (link.zenoh_cfg).
-The bridge subprocesses run fake_bridge.py, which injects the ur_rtde fake into the bridge's
-command line.
+The bridge subprocesses run tests.mocks.fake_bridge, which injects the ur_rtde fake into the
+bridge's command line.
 """
 
 from __future__ import annotations
@@ -17,19 +17,15 @@ import time
 from pathlib import Path
 
 import numpy as np
-from fake_rtde import CallLog, env_for
 
 from executor.procs import free_port, stop_process
+from tests.executor.exec_helpers import RawClient  # (one raw client for the twin and bridges)
+from tests.mocks.fake_rtde import CallLog, env_for
 
 MOCKS = Path(__file__).resolve().parent
 REPO = MOCKS.parent.parent
-FAKE_RTDE = MOCKS / "fake_rtde.py"
-FAKE_BRIDGE = MOCKS / "fake_bridge.py"  #: the bridge's command line with the fake injected
-for _p in (REPO / "tests" / "executor", REPO / "tests" / "twin"):  # cup_plan, grasp_scripts
-    if str(_p) not in sys.path:
-        sys.path.insert(0, str(_p))
-
-from exec_helpers import RawClient  # noqa: E402 (one raw client for the twin and bridges)
+#: the bridge's command line with the fake injected (run with cwd=REPO)
+FAKE_BRIDGE = ["-m", "tests.mocks.fake_bridge"]
 
 
 def raise_priority() -> None:
@@ -42,14 +38,14 @@ def raise_priority() -> None:
 
 
 class BridgeProcess:
-    """The bridge on the ur_rtde fake (fake_bridge.py), or `python -m executor.bridge ur`
+    """The bridge on the ur_rtde fake (fake_bridge.py), or `python -m executor.bridges ur`
     itself with fake_rtde=False."""
 
     def __init__(self, arm: str, log_dir: Path, fake: dict | None = None, extra=(), fake_rtde=True):
         self.arm = arm
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.log_path = Path(log_dir) / f"rtde-{arm}-{time.monotonic_ns()}.jsonl"
-        entry = [str(FAKE_BRIDGE)] if fake_rtde else ["-m", "executor.bridge"]
+        entry = FAKE_BRIDGE if fake_rtde else ["-m", "executor.bridges"]
         cmd = [sys.executable, *entry, "ur", "--arm", arm]
         cmd += ["--robot-ip", "127.0.0.1", "--listen", self.endpoint, "--exit-with-parent"]
         cmd += list(extra)

@@ -1,23 +1,16 @@
-"""`python tests/mocks/fake_bridge.py ur --arm left ...`: the UR bridge's command line with the
-ur_rtde fake injected (tests only; the bridge itself has no option that loads a fake).
+"""`python -m tests.mocks.fake_bridge ur --arm left ...` (from the repository root): the UR
+bridge's command line with the ur_rtde fake injected (tests only; the bridge itself has no
+option that loads a fake).
 
 The fake is configured by FAKE_RTDE_CONFIG (see fake_rtde.FakeConfig). There is no robot to
 pre-check, so the TCP pre-check is skipped unless `--rtde-port` is given.
 """
 
 import sys
-from pathlib import Path
 
-MOCKS = Path(__file__).resolve().parent
-REPO = MOCKS.parent.parent
-for p in (REPO, MOCKS):
-    if str(p) not in sys.path:
-        sys.path.insert(0, str(p))
-
-import fake_rtde  # noqa: E402
-
-from executor.bridges import ur  # noqa: E402
-from executor.bridges.__main__ import main  # noqa: E402
+from executor.bridges import ur
+from executor.bridges.__main__ import main
+from tests.mocks import fake_rtde
 
 
 def _precheck(host: str, port: int) -> None:

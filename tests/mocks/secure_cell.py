@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import struct
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,9 +14,7 @@ import zenoh
 
 from link import protocol as P
 from link.secure import load_secure, make_credentials, open_secure_session
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "executor"))
-from exec_helpers import RawClient  # noqa: E402
+from tests.executor.exec_helpers import RawClient
 
 
 @dataclass

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from twin.numik import solve_site_ik
+from tests.twin.numik import solve_site_ik
 from twin.sim import Twin
 
 

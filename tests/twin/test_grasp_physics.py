@@ -1,7 +1,8 @@
 """Friction-only grasps (no weld) hold through lift, a 90 deg wrist turn and a 10 s hold."""
 
 import pytest
-from grasp_scripts import grasp_cup, grasp_t_brick, pick_and_hold
+
+from tests.twin.grasp_scripts import grasp_cup, grasp_t_brick, pick_and_hold
 
 
 @pytest.mark.parametrize("task,grasp", [("cup", grasp_cup), ("t_brick", grasp_t_brick)])
@@ -65,8 +66,8 @@ def test_a_grip_on_a_mesh_part_is_spread_over_the_pads_and_holds_through_a_lift(
 
     import mujoco
     import numpy as np
-    from grasp_scripts import arm_ik, cartesian_move
 
+    from tests.twin.grasp_scripts import arm_ik, cartesian_move
     from twin.sim import Twin
 
     repo = Path(__file__).resolve().parents[2]

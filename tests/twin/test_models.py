@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from twin.cell import MJCF_DIR
+from link.resources import MJCF_DIR
 from twin.scene import build_scene
 from twin.task import BUILTIN_TASKS
 

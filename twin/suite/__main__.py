@@ -11,9 +11,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from link.resources import work_dir
 from twin.task import TaskError
 
-DEFAULT_SHEET = Path(__file__).resolve().parents[2] / "docs" / "suite.png"
+DEFAULT_SHEET = work_dir() / "docs" / "suite.png"
 
 
 def _generate(args) -> int:

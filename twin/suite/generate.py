@@ -32,10 +32,10 @@ import trimesh
 
 from twin.cell import MJCF_DIR, load_cell
 from twin.files import atomic_write
-from twin.poses import quat_to_mat
+from twin.poses import axis_angle_to_mat, mat_to_quat
 from twin.suite import approach, layouts
 from twin.suite.layouts import Footprint, Layout
-from twin.suite.shapes import FAMILIES, ObjectShape, make_shape, q_axis, stable_orientations
+from twin.suite.shapes import FAMILIES, ObjectShape, make_shape, stable_orientations
 
 SUITE_DIR = MJCF_DIR / "tasks" / "suite"
 TIERS = ("easy", "medium", "hard")
@@ -101,12 +101,6 @@ def task_name(tier: str, i: int) -> str:
 
 def _fmt(v) -> str:
     return " ".join(f"{(0.0 if abs(x) < 1e-12 else float(x)) + 0.0:.6g}" for x in v)
-
-
-def _mat_quat(R) -> np.ndarray:
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).ravel())
-    return q if q[0] >= 0 else -q
 
 
 def _angle_deg(R0, R1) -> float:
@@ -237,7 +231,7 @@ class _Physics:
     def _place(m, d, T):
         a = m.jnt_qposadr[m.body("object").jntadr[0]]
         d.qpos[a : a + 3] = T[:3, 3]
-        d.qpos[a + 3 : a + 7] = _mat_quat(T[:3, :3])
+        d.qpos[a + 3 : a + 7] = mat_to_quat(T[:3, :3], positive_w=True)
         d.qvel[:] = 0.0
         mujoco.mj_forward(m, d)
 
@@ -323,8 +317,8 @@ def _try_draw(tier, i, seed, name, shape, Rs, rng, phys, draw, open_top) -> Gene
     if len(Rs) < 2:
         return "one resting pose"
     k0, k1 = rng.choice(len(Rs), size=2, replace=False)
-    R0 = q_axis_mat((0, 0, 1), rng.uniform(0, 2 * np.pi)) @ Rs[k0]
-    R1 = q_axis_mat((0, 0, 1), rng.uniform(0, 2 * np.pi)) @ Rs[k1]
+    R0 = axis_angle_to_mat((0, 0, 1), rng.uniform(0, 2 * np.pi)) @ Rs[k0]
+    R1 = axis_angle_to_mat((0, 0, 1), rng.uniform(0, 2 * np.pi)) @ Rs[k1]
     if _angle_deg(R0, R1) < MIN_REORIENT_DEG + 1.0 or _tilt_deg(R0, R1) < MIN_TILT_DEG:
         return "small reorientation"
     f0, f1 = _footprint(shape, R0), _footprint(shape, R1)
@@ -374,11 +368,7 @@ def _try_draw(tier, i, seed, name, shape, Rs, rng, phys, draw, open_top) -> Gene
 
 
 def _pq(T):
-    return T[:3, 3], _mat_quat(T[:3, :3])
-
-
-def q_axis_mat(axis, angle) -> np.ndarray:
-    return quat_to_mat(q_axis(axis, angle))
+    return T[:3, 3], mat_to_quat(T[:3, :3], positive_w=True)
 
 
 def _note(shape: ObjectShape, L: Layout, draw: int) -> str:

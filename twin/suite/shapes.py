@@ -19,6 +19,8 @@ from functools import cached_property
 import numpy as np
 import trimesh
 
+from twin.poses import axis_angle_to_quat
+
 FAMILIES = (
     "cup",
     "mug",
@@ -87,6 +89,9 @@ class ObjectShape:
 
 
 def _quat_mat(q) -> np.ndarray:
+    """Rotation matrix of a unit quaternion wxyz, kept in this form on purpose: the suite's
+    draws depend on its last bits (with twin.poses.quat_to_mat, MuJoCo's mju_quat2Mat,
+    the part meshes move by ~1e-16 m and 10 of the 60 seed-0 tasks draw differently)."""
     w, x, y, z = q
     return np.array(
         [
@@ -95,12 +100,6 @@ def _quat_mat(q) -> np.ndarray:
             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
         ]
     )
-
-
-def q_axis(axis, angle: float) -> np.ndarray:
-    """wxyz quaternion of a rotation by `angle` [rad] about `axis`."""
-    v = np.asarray(axis, float) / np.linalg.norm(axis)
-    return np.array([math.cos(angle / 2), *(math.sin(angle / 2) * v)])
 
 
 _I = np.array([1.0, 0.0, 0.0, 0.0])
@@ -138,7 +137,7 @@ def _cup(rng, handle: bool):
         _box(
             (r_mid * math.cos(2 * math.pi * k / n), r_mid * math.sin(2 * math.pi * k / n), h / 2),
             (wall / 2, half_w, h / 2),
-            q_axis((0, 0, 1), 2 * math.pi * k / n),
+            axis_angle_to_quat((0, 0, 1), 2 * math.pi * k / n),
         )
         for k in range(n)
     ]

@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 import torch
 
+from link.resources import MJCF_DIR
 from planner.kinematics import fk_dh_np, fk_dh_torch, fk_np, fk_torch
 from planner.kinematics.data import random_joints
-from twin.cell import MJCF_DIR, load_cell
+from twin.cell import load_cell
 
 
 def test_numpy_fk_matches_mjcf_flange_site():

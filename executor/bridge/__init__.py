@@ -1,1 +1,0 @@
-"""`python -m executor.bridge`: the entry point; the code is in executor.bridges."""
