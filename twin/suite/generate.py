@@ -30,14 +30,14 @@ import mujoco
 import numpy as np
 import trimesh
 
-from twin.cell import MJCF_DIR, load_cell
+from link.resources import CELL_XML, SUITE_DIR
+from twin.cell import load_cell
 from twin.files import atomic_write
 from twin.poses import axis_angle_to_mat, mat_to_quat
 from twin.suite import approach, layouts
 from twin.suite.layouts import Footprint, Layout
 from twin.suite.shapes import FAMILIES, ObjectShape, make_shape, stable_orientations
 
-SUITE_DIR = MJCF_DIR / "tasks" / "suite"
 TIERS = ("easy", "medium", "hard")
 PER_TIER = 20
 MIN_REORIENT_DEG = 90.0
@@ -62,7 +62,6 @@ MIN_OPEN_FRAC = 0.03
 #: targets get no board above for the first half of the draws (with one, planner.direct
 #: found no free place grasp for most of them), a board only if no open draw passes
 ROUND_FAMILIES = ("cup", "mug", "bottle")
-CELL_XML = MJCF_DIR / "cell" / "cell.xml"
 SHOULDER_Z = 0.1807  #: [m] shoulder height above the base (UR12e d1)
 
 RGBA = {
