@@ -299,7 +299,7 @@ class TwinServer:
                 continue
             tracking = any(s.tracking for s in self.arms.values())
             if tracking and time.monotonic() - last_active < self.idle_after:
-                self._wake.wait(0.002)  # waiting for the other arm's setpoint / the next one
+                self._wake.wait(P.PERIOD_S)  # waiting for the other arm's setpoint / the next one
                 self._wake.clear()
                 if not self._lockstep_ready():
                     for s in self.arms.values():

@@ -10,7 +10,7 @@ of ur_rtde, lazily, so the rest of the project and its tests run without the `[u
 
 Connecting: `precheck` opens a plain TCP connection to the RTDE port with a 1 s timeout
 first, because the RTDE constructors block for ~134 s with the GIL held when packets are
-silently dropped (NOTES-ecosystem section 8). Every failure is a `ConnectError` with one
+silently dropped (docs/libraries.md section 3). Every failure is a `ConnectError` with one
 line that says what to check.
 """
 
@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from link.protocol import PERIOD_S
 from link.robot_side import Reading
 
 RTDE_PORT = 30004
@@ -52,7 +53,7 @@ class ConnectError(RuntimeError):
 class ServoParams:
     lookahead: float = 0.1  #: [s] servoJ lookahead time, 0.03-0.2
     gain: float = 300.0  #: servoJ proportional gain, 100-2000
-    period: float = 0.002  #: [s] servoJ time = the loop period (500 Hz)
+    period: float = PERIOD_S  #: [s] servoJ time = the loop period (500 Hz)
     stop_decel: float = 10.0  #: [rad/s^2] servoStop deceleration
 
     def check(self) -> None:
@@ -227,7 +228,7 @@ class UrArm(_Receiving):
 class UrDryRun(_Receiving):
     """Dry run: reads the robot, never moves it; the state echoes the setpoints."""
 
-    def __init__(self, host: str, gripper, rtde=None, period: float = 0.002):
+    def __init__(self, host: str, gripper, rtde=None, period: float = PERIOD_S):
         _, rcv_cls = load_rtde(rtde)
         super().__init__(host, rcv_cls, gripper)
         self.period = period
