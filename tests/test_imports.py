@@ -3,6 +3,7 @@ source with `ast` (imports inside functions included), and a check that the proj
 modules import one another without a cycle.
 
 Rules (the package on the left never imports those on the right):
+- mjcf: all of them (models and task files; its package holds no code);
 - link: twin, planner, executor, calibration (both ends of the network share it);
 - twin: planner, executor, calibration;
 - planner: executor, calibration;
@@ -24,12 +25,13 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-SHIPPED = ("link", "twin", "planner", "executor", "calibration")
+SHIPPED = ("mjcf", "link", "twin", "planner", "executor", "calibration")
 #: folders of project modules that are not shipped (their modules still count for cycles)
 UNSHIPPED = ("benchmarks",)
 
 #: (package or module prefix, project prefixes it must not import, why)
 RULES = [
+    ("mjcf", ("link", "twin", "planner", "executor", "calibration"), "mjcf/ holds models only"),
     ("link", ("twin", "planner", "executor", "calibration"), "link imports none of the others"),
     ("twin", ("planner", "executor", "calibration"), "twin is below planner and executor"),
     ("planner", ("executor", "calibration"), "the planner never imports the executor"),
@@ -238,13 +240,7 @@ def describe(comp: list[str], g) -> str:
 #: Import cycles being removed elsewhere, each as the pair of modules that import each
 #: other (directly or through others). Each is an xfail(strict) case below: once the cycle is
 #: gone the case XPASSes and fails, so the entry must go.
-KNOWN_CYCLES: list[tuple[str, str, str]] = [
-    (
-        "planner.selection.scene",
-        "planner.selection.select",
-        "issue 24 item 1: the typed selection-to-motion hand-off removes it (the lead's part)",
-    ),
-]
+KNOWN_CYCLES: list[tuple[str, str, str]] = []
 
 
 def without_known(g):
