@@ -1,7 +1,7 @@
 """Generator of the three built-in task files in mjcf/tasks/ (run: python -m twin.builtin_tasks).
 
 Each object is made of convex primitives so collisions are exact; its body frame is placed
-at its centre of mass (a rotated grasped object drifts otherwise, NOTES-ecosystem 11).
+at its centre of mass (a rotated grasped object drifts otherwise, docs/libraries.md 5).
 The geometry is described in a "design frame" (resting pose, base on z = 0), the centre of
 mass found by compiling once, and the geoms written relative to it.
 """

@@ -1,6 +1,6 @@
 """The cell config (mjcf/cell/cell.yaml): base poses, home, gripper mount, handover region.
 
-The single source that the twin and the planner read (DESIGN.md section 4).
+The single source that the twin and the planner read (docs/files.md section 1).
 """
 
 from __future__ import annotations

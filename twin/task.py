@@ -1,4 +1,4 @@
-"""Task files (DESIGN.md section 5): loading, validation, the object's geometry.
+"""Task files (docs/files.md section 2): loading, validation, the object's geometry.
 
 A task is one standalone MJCF file with fixtures, exactly one free body `object` (initial
 pose) and one body `target` (target pose). `load_task` refuses a malformed file with a

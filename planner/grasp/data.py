@@ -1,6 +1,6 @@
 """Grasp data set: procedural objects, surface clouds, geometric labels, physics subset.
 
-Per object the record holds (object frame, grasp frame of DESIGN §3):
+Per object the record holds (object frame, grasp frame of docs/frames.md §3):
 cloud (n_cloud, 3) [m]; T (M, 4, 4) labelled grasps; y (M,) geometric label; w (M,) pre-grasp
 opening [m]; kind (M,) 0 = antipodal candidate, 1 = perturbed positive (hard negative pool).
 Generated records are cached under data/cache/ (git-ignored), keyed by the config.

@@ -1,7 +1,7 @@
 """Public models: GraspPrior (diffusion over grasps) and Discriminator (grasp confidence).
 
 Frames: the cloud P (N, 3) [m] and every grasp T_obj_grasp (4x4) are in the same object
-frame; grasps use the grasp frame of DESIGN §3 (origin at the gripper base, +z approach,
+frame; grasps use the grasp frame of docs/frames.md §3 (origin at the gripper base, +z approach,
 +x closing). Internally the cloud is centred on its mean c and grasp vectors x (9,) follow
 grasp.representation (translation relative to c divided by t_scale, then the x and z axes).
 """
