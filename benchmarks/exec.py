@@ -17,7 +17,7 @@ Parts:
    core kept busy by a bounded CPU loop in another process (the hog), each run with a fresh
    twin; and once in lockstep: the realtime runs' final object position against the
    lockstep run's (final_pos_diff_mm).
-Results: results/exec_bench.{json,md} (DESIGN 11 keys), with the machine's load average.
+Results: results/exec_bench.{json,md} (keys: docs/results.md §5), with the machine's load average.
 """
 
 from __future__ import annotations

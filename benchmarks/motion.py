@@ -8,7 +8,7 @@ connects (|q_ho - q_pk|_1 of the holding arm + |q_pl - q_rg|_1 of the receiving 
 over the time-optimal duration of the same paths at full limits (TOPP-RA, the published
 velocities less the cell's margin and the cell's accelerations, no jerk limit), the jerk
 bound at every 2 ms sample, the 2 ms verification, and the motion generation time. Rows per
-task, per tier and `all` (DESIGN 11). Also the collision-check throughput: the exact
+task, per tier and `all` (docs/results.md §4). Also the collision-check throughput: the exact
 MuJoCo check against the batched sphere pre-check, on states drawn like OMPL's.
 """
 
@@ -53,7 +53,7 @@ def travel_bound(plan) -> float:
 
 
 def optimal_dur(plan, vfull, amax) -> float:
-    """[s] time-optimal duration at full limits of the paths Dur (DESIGN 9) times: the
+    """[s] time-optimal duration at full limits of the paths Dur (docs/metrics.md) times: the
     holding arm's phases from the pick grip to the regrasp grip, the receiving arm's from
     the regrasp grip to the place release; a phase where both arms move counts its slower."""
     H, R = plan.roles["holding"], plan.roles["receiving"]

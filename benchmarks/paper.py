@@ -12,7 +12,7 @@ For every built-in task and seed, each configuration plans end to end and runs i
   (executor.replay: same Twin, servo and grippers as `make sim`, without Zenoh), the object
   within 2 cm and 15 deg of its target and never dropped.
 
-Rows (DESIGN 11 `bench`): one per configuration over all tasks, and one per configuration
+Rows (docs/results.md §2): one per configuration over all tasks, and one per configuration
 and tier (task difficulty). Means of Traj delta, length, duration, confidences, RG cost and
 contact areas are over the runs that produced a plan; Succ and Exec are over all runs.
 """
@@ -40,7 +40,7 @@ from twin.task import BUILTIN_TASKS
 
 CONFIGS = ("noebm", "full", "ho", "nomcmc", "reorientbot")  #: the method's configurations
 assert set(CONFIGS) <= set(API_CONFIGS)
-METRICS = (*PLAN_METRICS, "exec_pct")  #: the DESIGN 11 `bench` row keys
+METRICS = (*PLAN_METRICS, "exec_pct")  #: the `bench` row keys (docs/results.md §2)
 NAN = float("nan")
 
 
@@ -151,9 +151,9 @@ def markdown(doc: dict) -> str:
         "",
         f"Tasks {', '.join(doc['tasks'])}; seeds {doc['seeds']}; k = 3, M = 5, N = 200 "
         "(ReorientBot: 100 x 100 x 100 combinations). Traj delta / length / duration over the "
-        "holding arm PK -> HO and the receiving arm RG -> PL (DESIGN 9), means over the runs "
-        "that produced a plan (`planned`); Succ % (every 2 ms sample collision-free and within "
-        "limits) and Exec % (replayed in the twin's physics: within 2 cm and 15 deg, never "
+        "holding arm PK -> HO and the receiving arm RG -> PL (docs/metrics.md), means over the "
+        "runs that produced a plan (`planned`); Succ % (every 2 ms sample collision-free and "
+        "within limits) and Exec % (replayed in the twin's physics: within 2 cm and 15 deg, never "
         "dropped) over all runs. Motion generation is tried on the chosen tuple only.",
         "",
         "| " + " | ".join(head) + " |",

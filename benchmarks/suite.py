@@ -12,7 +12,7 @@ processes (`--workers`) or, with `--ray ADDRESS` (or RAY_ADDRESS), to Ray tasks 
 existing cluster (`pip install -e .[cluster]`). A run that raises inside a worker, or whose
 worker process dies, is recorded as a failed run with its reason; the sweep goes on.
 
-`<out>.json` / `<out>.md` (DESIGN 11 `bench`): a row per configuration and per configuration
+`<out>.json` / `<out>.md` (docs/results.md §2): a row per configuration and per configuration
 and tier with the method's columns, Exec %, feasible_pct, Wilson 95 % intervals of Succ and
 Exec, and traj_bound_ratio; `runs` holds every run.
 """
