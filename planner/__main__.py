@@ -70,26 +70,16 @@ def _write_rrd(path, trace: dict | None, sel) -> None:
     rec.save(path)
     if trace:
         log_trace(rec, trace)
-    if sel is not None and getattr(sel, "feasible", False):
-        log_chosen(rec, sel.key_poses)
+    if sel is not None and sel.best is not None:
+        log_chosen(rec, sel.best.key_poses.as_dict())
     rec.flush()
     rec.disconnect()
 
 
 def cmd_select(args) -> int:
-    from dataclasses import replace
+    from planner.api import select
 
-    from planner.api import Planner
-
-    cfg = replace(plan_config(args), alternatives=0)
-    planner = Planner(args.task, cfg.motion)
-    sel = trace = None
-    for a in range(cfg.n_attempts):
-        sel, _, att, trace = planner.select(cfg, cfg.seed + a, _print)
-        if att.ok:
-            break
-        if a + 1 < cfg.n_attempts:
-            _print(f"[select] no feasible tuple with seed {cfg.seed + a}; trying the next seed")
+    sel, trace, _ = select(args.task, plan_config(args), log=_print)
     if args.rrd:
         _write_rrd(args.rrd, trace, sel)
     if args.out:
@@ -112,12 +102,10 @@ def cmd_plan(args) -> int:
 
 
 def main(argv=None) -> int:
-    from planner.selection.sampler import SELECTION_MODES
-
     p = argparse.ArgumentParser(prog="python -m planner", description="BiCompoDiff planner")
     sub = p.add_subparsers(dest="cmd", required=True)
     s = sub.add_parser("select", help="choose a key-pose tuple (Algorithm 1 + filter + rank)")
-    _add_selection_args(s, SELECTION_MODES)
+    _add_selection_args(s)
     s.add_argument("--out", default=None, help="write the selection as JSON")
     s.set_defaults(fn=cmd_select)
     pl = sub.add_parser("plan", help="select, then generate the dual-arm trajectory")

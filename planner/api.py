@@ -9,8 +9,8 @@
 
 One run: selection (the BiCompoDiff sampler in a mode, or the adapted ReorientBot
 baseline) -> the filter's key configurations -> motion (SequencePlanner, from exactly those
-configurations) -> a Plan with the DESIGN 9 metrics. When no tuple is feasible the next seed
-is tried (`attempts`); when motion fails for the chosen tuple the next-ranked ones are
+configurations) -> a Plan with its metrics (docs/metrics.md). When no tuple is feasible the
+next seed is tried (`attempts`); when motion fails for the chosen tuple the next-ranked ones are
 tried (`alternatives`). Every try is recorded in `PlanResult.attempts` with its reason.
 
 `Planner(task, cfg)` keeps the models and the scene loaded for repeated runs (benchmarks);
@@ -21,19 +21,17 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from planner.motion import MotionConfig, MotionError, SequencePlanner, build_plan
-from planner.motion.sequence import KeyPoses
+from planner.handoff import ChosenTuple, MotionConfig
+from planner.motion import MotionError, MotionResult, SequencePlanner, build_plan
 from planner.plan import Plan, write_plan
-from planner.selection.sampler import SELECTION_MODES, SamplerConfig
+from planner.selection.result import Selection
+from planner.selection.sampler import CONFIGS, SamplerConfig, default_attempts
 
-#: selection configurations a PlanConfig may name: the method's modes (full, ho, noebm,
-#: nomcmc), `scene` (planner.selection.scene, the default) and the ReorientBot baseline
-CONFIGS = (*SELECTION_MODES, "reorientbot")
 EXIT_OK, EXIT_MOTION, EXIT_INFEASIBLE = 0, 3, 4
 IK_CHOICES = ("subnet", "analytic_fd")
 
@@ -56,7 +54,9 @@ class PlanConfig:
     alternatives: int = 9  #: next-ranked tuples tried when motion fails for the chosen one
     threads: int | None = 1  #: torch threads (1 is fastest on 2 shared cores; None: leave)
     sampler: SamplerConfig | None = None  #: full sampler settings (overrides mode/k/mcmc/pairs)
-    motion: MotionConfig = field(default_factory=MotionConfig)
+    #: the motion configuration (shared by the selection's filter and the motion); None:
+    #: the Planner's (MotionConfig() by default)
+    motion: MotionConfig | None = None
     trace: bool = True  #: keep the sampler's candidates per step (for the recording)
     #: IK the smoothness energy differentiates through: "subnet" (SubnetIK, the method) or
     #: "analytic_fd" (the analytic IK with finite-difference gradients: the paper's appendix)
@@ -72,9 +72,7 @@ class PlanConfig:
 
     @property
     def n_attempts(self) -> int:
-        if self.attempts is not None:
-            return self.attempts
-        return 1 if self.mode == "scene" else 4
+        return self.attempts if self.attempts is not None else default_attempts(self.mode)
 
     def sampler_config(self, seed: int) -> SamplerConfig:
         if self.sampler is not None:
@@ -96,7 +94,7 @@ class Attempt:
 @dataclass
 class PlanResult:
     plan: Plan | None
-    selection: object | None  #: the last Selection (or BaselineResult for reorientbot)
+    selection: Selection | None  #: the last Selection
     attempts: list[Attempt]
     trace: dict | None = None  #: the sampler's candidates of the planned seed (.npz arrays)
     selection_time_s: float = 0.0  #: [s] the planned seed's selection (or the last one)
@@ -179,8 +177,22 @@ class Planner:
         ctx = self.selector.ctx
         self.scene = ctx.scene
         self.sequence = SequencePlanner(self.scene, ctx.perception.P_object, self.motion)
-        self._baseline = None
         self._selectors = {"subnet": self.selector}
+
+    def use_motion(self, motion: MotionConfig | None) -> None:
+        """Plan with this motion configuration from now on (None: keep the current one): the
+        selections' filters and the motion planner are rebuilt on it, so what the filter
+        checks is still what motion does."""
+        if motion is None or motion is self.motion or motion.same_as(self.motion):
+            return
+        from planner.selection.filter import TupleFilter
+
+        self.motion = motion
+        for s in self._selectors.values():
+            s.motion = motion
+            s.filter = TupleFilter(s.ctx.scene, s.ctx.perception.P_object, motion)
+            s._scene = None  # the scene mode keeps poses derived from the motion config
+        self.sequence = SequencePlanner(self.scene, self.selector.ctx.perception.P_object, motion)
 
     def selector_for(self, ik: str):
         """The selector whose smoothness energy uses this IK (the models and context shared)."""
@@ -200,60 +212,42 @@ class Planner:
         return self.scene.task
 
     def select(self, cfg: PlanConfig, seed: int, log: Log = _quiet):
-        """-> (selection, ranked [(KeyPoses, q_key or None)], Attempt, trace arrays)."""
-        if cfg.mode == "reorientbot":
-            from planner.selection.baseline import ReorientBotBaseline
-
-            if self._baseline is None:
-                s = self.selector
-                self._baseline = ReorientBotBaseline(s.ctx, s.prior, disc=s.disc)
-            r = self._baseline.run(seed)
-            log(
-                f"[select] ReorientBot: {r.cf} collision-free of its best {r.checked}; "
-                f"{r.time_s:.2f} s"
-            )
-            if r.key_poses is None:
-                why = f"no collision-free combination among {r.checked} checked"
-                return r, [], Attempt(seed, "selection", False, why), None
-            return r, [(r.key_poses, None)], Attempt(seed, "selection", True), None
+        """One selection at `seed` -> (Selection, the sampler's trace arrays or None)."""
         from planner.recording import SelectionTrace
 
+        self.use_motion(cfg.motion)
         sc = cfg.sampler_config(seed)
-        log(
-            f"[select] {self.task.name}: mode {sc.mode}, k {sc.k}, M {sc.mcmc}, N {sc.pairs}, "
-            f"seed {seed}"
-        )
+        log(f"[select] {self.task.name}: mode {sc.mode}, k {sc.k}, M {sc.mcmc}, N {sc.pairs}, "
+            f"seed {seed}")  # fmt: skip
         trace = SelectionTrace() if cfg.trace else None
         sel = self.selector_for(cfg.ik).select(sc, log=trace)
-        t = sel.timings
-        log(
-            f"[select] CF {sel.cf}/{sel.n}; sampling {t['sample_s']:.2f} s, filter "
-            f"{t['filter_s']:.2f} s, total {t['total_s']:.2f} s (+ setup {t['context_s']:.2f} s)"
-        )
+        log(f"[select] {sel.summary()}")
         arrays = trace.arrays() if trace is not None and trace.steps else None
         if not sel.feasible:
             log(f"[select] {sel.reason}")
-            return sel, [], Attempt(seed, "selection", False, sel.reason), arrays
-        e = sel.energies
-        log(
-            f"[select] chosen: smooth {e['smooth']:.3f} rad, regrasp {e['regrasp']:.3f}, conf "
-            f"PK {sel.confidence['pk']:.2f} PL {sel.confidence['pl']:.2f}"
-        )
-        poses = [sel.key_poses, *sel.alternatives]
-        qs = [sel.q, *sel.alternatives_q]
-        ranked = [(_keyposes(kp), _flat_q(q)) for kp, q in zip(poses, qs, strict=True)]
-        return sel, ranked, Attempt(seed, "selection", True), arrays
+        elif sel.energies:
+            e = sel.energies
+            log(
+                f"[select] chosen: smooth {e['smooth']:.3f} rad, regrasp {e['regrasp']:.3f}, "
+                f"conf PK {sel.confidence['pk']:.2f} PL {sel.confidence['pl']:.2f}"
+            )
+        return sel, arrays
 
-    def grasp_scores(self, kp: KeyPoses) -> dict:
-        """Discriminator confidence and pad contact area [%] of the PK and PL grasps."""
+    def plan_tuple(self, chosen: ChosenTuple) -> MotionResult:
+        """Motion for one chosen tuple, from its configurations (raises MotionError)."""
+        return self.sequence.plan(chosen)
+
+    def grasp_scores(self, t: ChosenTuple, seed: int) -> dict:
+        """Discriminator confidence and pad contact area [%] of the tuple's PK and PL grasps:
+        the selection's confidences where it gave them, else scored at the selection's seed."""
         s, task = self.selector, self.task
-        G = np.stack(
-            [
-                np.linalg.inv(task.T_world_object_init) @ kp.pk,
-                np.linalg.inv(task.T_world_object_target) @ kp.pl,
-            ]
-        )
-        conf = s.disc.score(s.ctx.perception.P_object, G.astype(np.float32))
+        kp = t.key_poses
+        G_pk = t.G_pk if t.G_pk is not None else np.linalg.inv(task.T_world_object_init) @ kp.pk
+        G_pl = t.G_pl if t.G_pl is not None else np.linalg.inv(task.T_world_object_target) @ kp.pl
+        G = np.stack([G_pk, G_pl])
+        conf = np.asarray(t.confidence, float)
+        if not np.isfinite(conf).all():
+            conf = s.disc.score(s.ctx.perception.P_object, G.astype(np.float32), seed=seed)
         ca = s.labeler.label(G).contact_area
         return {
             "pk_conf": float(conf[0]),
@@ -263,33 +257,36 @@ class Planner:
         }
 
     def run(self, cfg: PlanConfig | None = None, log: Log | None = None) -> PlanResult:
+        """Selection, then motion for the ranked tuples until one plans; further seeds
+        (cfg.n_attempts) when none does."""
         cfg = cfg or PlanConfig()
         log = log or _quiet
         if cfg.threads:
             import torch
 
             torch.set_num_threads(cfg.threads)
+        self.use_motion(cfg.motion)
         t_call = time.perf_counter()
         attempts: list[Attempt] = []
-        sel = trace = None
+        sel = None
         sel_s = 0.0
         for a in range(cfg.n_attempts):
             seed = cfg.seed + a
             t0 = time.perf_counter()
-            sel, ranked, att, trace = self.select(cfg, seed, log)
+            sel, trace = self.select(cfg, seed, log)
             sel_s = time.perf_counter() - t0
-            attempts.append(att)
+            attempts.append(Attempt(seed, "selection", sel.feasible, sel.reason))
             t1 = time.perf_counter()
-            for rank, (kp, q_key) in enumerate(ranked[: 1 + cfg.alternatives]):
+            for rank, chosen in enumerate(sel.tuples[: 1 + cfg.alternatives]):
                 try:
-                    motion = self.sequence.plan(kp, q_key, roles=_tuple_roles(sel, rank))
+                    motion = self.plan_tuple(chosen)
                 except MotionError as e:
                     attempts.append(Attempt(seed, "motion", False, str(e), rank))
                     log(f"[plan] seed {seed} tuple {rank}: {e}")
                     continue
                 attempts.append(Attempt(seed, "motion", True, "", rank))
                 motion_s = time.perf_counter() - t1
-                plan = self._build(cfg, sel, kp, motion, seed, rank, sel_s, motion_s)
+                plan = self._build(sel, chosen, motion, seed, rank, motion_s)
                 return PlanResult(
                     plan, sel, attempts, trace, sel_s, motion_s, time.perf_counter() - t_call
                 )
@@ -297,55 +294,20 @@ class Planner:
                 log(f"[select] no plan with seed {seed}; trying seed {seed + 1}")
         return PlanResult(None, sel, attempts, None, sel_s, 0.0, time.perf_counter() - t_call)
 
-    def _build(self, cfg, sel, kp, motion, seed, rank, sel_s, motion_s) -> Plan:
-        if cfg.mode == "reorientbot":
-            scores = {"cf": sel.cf, "score": sel.score, "tuple_rank": rank}
-            settings = {"mode": "reorientbot", "n": self._baseline.n}
-            cf, rg_cost, sel_s = sel.cf, float("nan"), sel.time_s
-        else:
-            scores = {
-                "confidence": sel.confidence,
-                "energies": sel.energies,
-                "composite": sel.composite,
-                "cf": sel.cf,
-                "n": sel.n,
-                "lost": sel.lost,
-                "tuple_rank": rank,
-                "timings": sel.timings,
-            }
-            settings = {"mode": sel.mode, **sel.settings}
-            cf, rg_cost, sel_s = sel.cf, sel.energies["regrasp"], sel.timings["total_s"]
+    def _build(self, sel, chosen: ChosenTuple, motion: MotionResult, seed, rank, motion_s) -> Plan:
+        scores = sel.plan_scores(rank)
         scores["segments"] = dict(motion.planners)  # segment -> how it was planned
-        plan = build_plan(self.scene, kp, motion, seed=seed, settings=settings, scores=scores)
+        settings = {"mode": sel.mode, **sel.settings}
+        plan = build_plan(self.scene, chosen, motion, seed=seed, settings=settings,
+                          scores=scores)  # fmt: skip
         plan.metrics.update(
-            self.grasp_scores(kp),
-            rg_cost=rg_cost,
-            cf=cf,
-            plan_time_s=sel_s,
+            self.grasp_scores(chosen, seed),
+            rg_cost=sel.energies.get("regrasp", float("nan")),
+            cf=sel.cf,
+            plan_time_s=sel.timings["total_s"],
             motion_time_s=motion_s,
         )
         return plan
-
-
-def _keyposes(kp) -> KeyPoses:
-    if isinstance(kp, KeyPoses):
-        return kp
-    return KeyPoses(**{k: np.array(v, float) for k, v in kp.items()})
-
-
-def _tuple_roles(sel, rank: int) -> tuple[str, str] | None:
-    """(holding, receiving) of the rank-th tuple of a Selection (None: the cell's roles)."""
-    roles = getattr(sel, "roles", None)
-    if not roles:
-        return None
-    alt = getattr(sel, "alternatives_roles", [])
-    r = roles if rank == 0 else alt[rank - 1] if rank - 1 < len(alt) else None
-    return tuple(r) if r else None
-
-
-def _flat_q(q: dict) -> dict[str, np.ndarray]:
-    """Selection.q (key -> {arm: (6,)}) -> key -> (6,) for SequencePlanner.plan."""
-    return {k: np.array(next(iter(v.values())), float) for k, v in q.items()}
 
 
 def plan(task, cfg: PlanConfig | None = None, log: Log | None = None) -> PlanResult:
@@ -353,3 +315,22 @@ def plan(task, cfg: PlanConfig | None = None, log: Log | None = None) -> PlanRes
     CellConfigError (one line) for bad input; planning failures are in the result."""
     cfg = cfg or PlanConfig()
     return Planner(task, cfg.motion).run(cfg, log)
+
+
+def select(task, cfg: PlanConfig | None = None, log: Log | None = None, planner=None):
+    """Selection only, seed after seed (cfg.n_attempts) until one is feasible ->
+    (Selection, trace arrays or None, [Attempt])."""
+    cfg = cfg or PlanConfig()
+    log = log or _quiet
+    if cfg.threads:
+        import torch
+
+        torch.set_num_threads(cfg.threads)
+    planner = planner or Planner(task, cfg.motion)
+    attempts, sel, trace = [], None, None
+    for a in range(cfg.n_attempts):
+        sel, trace = planner.select(cfg, cfg.seed + a, log)
+        attempts.append(Attempt(cfg.seed + a, "selection", sel.feasible, sel.reason))
+        if sel.feasible:
+            break
+    return sel, trace, attempts

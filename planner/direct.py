@@ -30,10 +30,10 @@ import numpy as np
 
 from planner.grasp.labels import GraspLabeler, antipodal_candidates
 from planner.grasp.objects import from_trimesh_parts
+from planner.handoff import MotionConfig, held_width
 from planner.kinematics import AnalyticIK
 from planner.motion.collision import CellChecker, Held
 from planner.motion.keyconfig import wrapped_l1
-from planner.motion.sequence import MotionConfig, held_width
 from twin.cell import ARMS
 from twin.files import machine, write_results
 from twin.gripper import gripper_geometry

@@ -1,4 +1,4 @@
-"""The plan file (DESIGN.md section 7): what the planner writes and the executor reads.
+"""The plan file (docs/files.md section 3): what the planner writes and the executor reads.
 
 `plan.json` is self-describing and readable; the 500 Hz trajectories sit in a sibling
 `plan.npz` (same stem). Both are written atomically (temp file + rename), the .npz first, so
@@ -72,9 +72,14 @@ class Plan:
     q_start: dict[str, np.ndarray]  #: arm -> (6,) [rad] configuration at t = 0
     phases: list[Phase]
     scores: dict = field(default_factory=dict)  #: confidence, energies, ...
-    metrics: dict = field(default_factory=dict)  #: DESIGN 9 metrics of this plan
+    metrics: dict = field(default_factory=dict)  #: docs/metrics.md metrics of this plan
     roles: dict = field(default_factory=lambda: {"holding": "left", "receiving": "right"})
     task_path: str = ""  #: the task file the plan was made for (absolute, resolved)
+    #: key configuration -> "selection" (the selection's, refined on the model) or "motion"
+    #: (solved by motion: the selection gave none, or a fallback below)
+    config_sources: dict = field(default_factory=dict)
+    #: where motion deviated from the chosen tuple, in plan order: {"what", "reason"}
+    fallbacks: list = field(default_factory=list)
     version: int = PLAN_VERSION
     source: Path | None = field(default=None, compare=False)  #: file it was read from
 
@@ -177,6 +182,8 @@ def write_plan(plan: Plan, path: str | Path) -> Path:
         "key_poses": {k: _arr(v) for k, v in plan.key_poses.items()},
         "key_configs": {k: {a: _arr(q) for a, q in v.items()} for k, v in plan.key_configs.items()},
         "q_start": {a: _arr(q) for a, q in plan.q_start.items()},
+        "config_sources": plan.config_sources,
+        "fallbacks": plan.fallbacks,
         "scores": plan.scores,
         "metrics": plan.metrics,
         "arrays_file": npz_path.name,
@@ -243,6 +250,8 @@ def read_plan(path: str | Path) -> Plan:
         scores=doc.get("scores", {}),
         metrics=doc.get("metrics", {}),
         roles=doc.get("roles", {"holding": "left", "receiving": "right"}),
+        config_sources=doc.get("config_sources", {}),
+        fallbacks=doc.get("fallbacks", []),
         version=doc["version"],
         source=path,
     )

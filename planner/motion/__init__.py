@@ -1,15 +1,28 @@
 """Motion generation: key configurations (mink), paths (straight or OMPL), TOPP-RA timing."""
 
-from planner.motion.sequence import KeyPoses, MotionConfig, MotionError, SequencePlanner
+from planner.handoff import ChosenTuple, KeyPoses, MotionConfig, Roles
+from planner.motion.segments import MotionError
+from planner.motion.sequence import MotionResult, SequencePlanner
 
-__all__ = ["KeyPoses", "MotionConfig", "MotionError", "SequencePlanner", "build_plan"]
+__all__ = [
+    "ChosenTuple",
+    "KeyPoses",
+    "MotionConfig",
+    "MotionError",
+    "MotionResult",
+    "SequencePlanner",
+    "build_plan",
+]
 
 
-def build_plan(scene, key: KeyPoses, result, seed: int = 0, settings=None, scores=None):
-    """A Plan (planner.plan) from a motion result, with its DESIGN 9 metrics."""
+def build_plan(scene, key, result: MotionResult, seed: int = 0, settings=None, scores=None):
+    """A Plan (planner.plan) from a motion result, with its metrics (docs/metrics.md).
+    key: the KeyPoses (or the ChosenTuple) that was planned."""
     from planner.metrics import plan_metrics
     from planner.plan import Plan, task_hash
 
+    if isinstance(key, ChosenTuple):
+        key = key.key_poses
     cell = scene.cell
     plan = Plan(
         task=scene.task.name,
@@ -22,7 +35,9 @@ def build_plan(scene, key: KeyPoses, result, seed: int = 0, settings=None, score
         q_start=result.q_start,
         phases=result.phases,
         scores=dict(scores or {}),
-        roles={"holding": result.roles[0], "receiving": result.roles[1]},
+        roles=Roles.of(result.roles).as_dict(),
+        config_sources=dict(result.sources),
+        fallbacks=list(result.fallbacks),
     ).finalize()
     plan.metrics = plan_metrics(plan, cell)
     plan.metrics["motion_time_s"] = result.time_s

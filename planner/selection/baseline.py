@@ -19,11 +19,11 @@ import numpy as np
 import torch
 
 from planner.grasp import Discriminator
+from planner.handoff import KeyPoses, held_width
 from planner.kinematics import AnalyticIK
 from planner.kinematics.pose import orthonormal
 from planner.motion.collision import CellChecker
 from planner.motion.keyconfig import wrapped_l1
-from planner.motion.sequence import KeyPoses, held_width
 from planner.selection.context import SelectionContext
 from planner.selection.sampler import sample_handover
 from planner.selection.tuple import pose_from_vec

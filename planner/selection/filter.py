@@ -10,7 +10,7 @@ reachable and free with the holding arm at HO: the motion generator starts the r
 and halfway along that approach (`prerg_mid`: a gripper that clears the other at both ends
 can cross it in between).
 
-Every other pose the motion visits (`pre_poses()` of planner.motion.sequence, from the same
+Every other pose the motion visits (`pre_poses()` of planner.handoff, from the same
 MotionConfig the motion uses) is checked too, on the IK branch nearest its key
 configuration (the branch the motion's straight moves stay on): pre-pick and lift (stage
 `pk_pre`; the pick also with the fingers closed on the object, where the lift starts),
@@ -33,16 +33,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planner.handoff import MotionConfig, held_width, pre_poses, pregrasp_width, release_widths
 from planner.kinematics import AnalyticIK
 from planner.motion.collision import CellChecker, Held
 from planner.motion.keyconfig import wrapped_l1
-from planner.motion.sequence import (
-    MotionConfig,
-    held_width,
-    pre_poses,
-    pregrasp_width,
-    release_widths,
-)
 from twin.gripper import gripper_geometry
 from twin.scene import Scene
 
@@ -63,7 +57,7 @@ STAGES = ("pk_ik", "pk_collision", "pk_pre", "pl_ik", "pl_collision", "pl_pre", 
 @dataclass
 class FilterResult:
     feasible: np.ndarray  #: (N,) bool
-    #: i -> {"pk", "ho", "prerg", "rg", "pl": (6,)} for survivors: the IK branches checked
+    #: i -> {pose: (6,)} for survivors (planner.handoff.CONFIG_POSES): the IK branches checked
     #: here, which motion then plans from (planner.api passes them on)
     q: dict = field(default_factory=dict)
     lost: dict = field(default_factory=dict)  #: stage -> count of tuples lost there
@@ -87,10 +81,20 @@ class GraspCheck:
     lost: str | None = None  #: stage name (pk_ik, pk_collision, pk_pre, pl_...) or None
     #: a place passed without a free pre-place and retreat (place_check direct)
     direct: bool = False
+    #: per branch (same order): the pre-pose configurations checked with it (pick:
+    #: "prepick"; place: "place" and, unless direct, "preplace"), which motion plans from
+    pre: list = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
         return self.lost is None
+
+    def pre_for(self, q: np.ndarray) -> dict:
+        """The pre-pose configurations checked with branch q (one of `branches`)."""
+        for b, p in zip(self.branches, self.pre, strict=False):
+            if b is q or np.array_equal(b, q):
+                return p
+        return {}
 
 
 class TupleFilter:
@@ -187,19 +191,22 @@ class TupleFilter:
         ctx_lift = {"width": {arm: w, other: self.stroke}, "held": Held(arm, G)}
         # the fingers closed on the object at the pick (the lift starts there): pads that
         # close past a support plate's edge or into a bin wall are caught here, not by motion
-        good = [
-            q
-            for q in br
-            if self._free(arm, q, state, ctx_lift)
-            and self._nearest_free(arm, sol["prepick"], i, q, state, ctx) is not None
-            and any(
+        good, pre = [], []
+        for q in br:
+            if not self._free(arm, q, state, ctx_lift):
+                continue
+            q_pre = self._nearest_free(arm, sol["prepick"], i, q, state, ctx)
+            if q_pre is None:
+                continue
+            if any(
                 self._nearest_free(arm, s_up, i, q, state, ctx_lift) is not None
                 for s_up in sol["lift"]
-            )  # fmt: skip
-        ]
+            ):
+                good.append(q)
+                pre.append({"prepick": q_pre})
         if not good:
             return GraspCheck(arm, [], w, G, "pk_pre")
-        return GraspCheck(arm, good, w, G)
+        return GraspCheck(arm, good, w, G, pre=pre)
 
     def place_check(
         self, arm: str, other: str, i: int, sol: dict, T_pl: np.ndarray, direct: bool = False
@@ -233,13 +240,17 @@ class TupleFilter:
             "width": {arm: min(self.stroke, w + c.release_clearance), other: self.stroke},
             "T_world_object": T_placed,
         }
-        good = [
-            q
-            for q in br
-            if self._nearest_free(arm, sol["preplace"], i, q, state, held) is not None
-            and self._nearest_free(arm, sol["place"], i, q, state, held) is not None
-            and self._nearest_free(arm, sol["pl_retreat"], i, q, state, released) is not None
-        ]
+        good, pre = [], []
+        for q in br:
+            q_pre = self._nearest_free(arm, sol["preplace"], i, q, state, held)
+            if q_pre is None:
+                continue
+            q_at = self._nearest_free(arm, sol["place"], i, q, state, held)
+            if q_at is None:
+                continue
+            if self._nearest_free(arm, sol["pl_retreat"], i, q, state, released) is not None:
+                good.append(q)
+                pre.append({"preplace": q_pre, "place": q_at})
         if not good and direct:
             opened = [
                 {**released, "width": {arm: wr, other: self.stroke}}
@@ -249,11 +260,12 @@ class TupleFilter:
                 q_at = self._nearest_free(arm, sol["place"], i, q, state, held)
                 if q_at is not None and any(self._free(arm, q_at, state, o) for o in opened):
                     good.append(q)
+                    pre.append({"place": q_at})
             if good:
-                return GraspCheck(arm, good, w, G, direct=True)
+                return GraspCheck(arm, good, w, G, direct=True, pre=pre)
         if not good:
             return GraspCheck(arm, [], w, G, "pl_pre")
-        return GraspCheck(arm, good, w, G)
+        return GraspCheck(arm, good, w, G, pre=pre)
 
     # --- per tuple ---------------------------------------------------------------------
     def _handover_release(self, H, R, q_ho, q_rg, w_pk, w_pl, G_pk, G_pl) -> float | None:
@@ -360,7 +372,13 @@ class TupleFilter:
             ctx_ret = {"width": {H: w_rel, R: w_pl}, "held": Held(R, place.G)}
             if self._nearest_free(H, ret_sol, j, q_ho, {R: q_rg}, ctx_ret) is None:
                 return None, "ho_pre"
-        return {"pk": q_pk, "ho": q_ho, "prerg": q_prerg, "rg": q_rg, "pl": q_pl}, None
+        return self._configs(pick, place, q_pk, q_ho, q_prerg, q_rg, q_pl), None
+
+    @staticmethod
+    def _configs(pick, place, q_pk, q_ho, q_prerg, q_rg, q_pl) -> dict:
+        """Every configuration checked for a tuple: pose -> (6,) (planner.handoff names)."""
+        q = {"pk": q_pk, "ho": q_ho, "prerg": q_prerg, "rg": q_rg, "pl": q_pl}
+        return pick.pre_for(q_pk) | place.pre_for(q_pl) | q
 
     def _approach_free(self, R, mid_sol, j, q_rg, state, ctx) -> bool:
         """The regrasp approach halfway between pre-RG and RG is free (on RG's branch);
@@ -411,7 +429,7 @@ class TupleFilter:
             ctx_ret = {"width": {H: w_rel, R: w_pl}, "held": Held(R, place.G)}
             if self._nearest_free(H, ret_sol, j, q_ho, {R: q_rg}, ctx_ret) is None:
                 return None, "ho_pre"
-        return {"pk": q_pk, "ho": q_ho, "prerg": q_prerg, "rg": q_rg, "pl": q_pl}, None
+        return self._configs(pick, place, q_pk, q_ho, q_prerg, q_rg, q_pl), None
 
     # --- the method's filter: N tuples -----------------------------------------------------
     def run(self, pk, ho, rg, pl, roles: tuple[str, str] | None = None) -> FilterResult:

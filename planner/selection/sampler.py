@@ -30,6 +30,16 @@ from planner.selection.tuple import pose_from_vec, regrasp_pose
 MODES = ("full", "ho", "noebm", "nomcmc")  #: the method's configurations (Algorithm 1)
 SCENE = "scene"  #: the scene-aware selection (planner.selection.scene), the default
 SELECTION_MODES = (*MODES, SCENE)
+BASELINE = "reorientbot"  #: the adapted ReorientBot baseline (planner.selection.baseline)
+CONFIGS = (*SELECTION_MODES, BASELINE)  #: every configuration a selection can run
+
+
+def default_attempts(mode: str) -> int:
+    """Seeds tried by default until a tuple is feasible and planned: 1 for `scene` (it
+    samples further batches itself, in its budget), 4 for the others."""
+    return 1 if mode == SCENE else 4
+
+
 ROLE_POLICIES = ("cell", "prefer", "any")
 
 
@@ -145,8 +155,8 @@ class SamplerConfig:
     scene: SceneConfig = field(default_factory=SceneConfig)  #: settings of mode `scene`
 
     def __post_init__(self):
-        if self.mode not in SELECTION_MODES:
-            raise ValueError(f"mode must be one of {', '.join(SELECTION_MODES)}, got '{self.mode}'")
+        if self.mode not in CONFIGS:
+            raise ValueError(f"mode must be one of {', '.join(CONFIGS)}, got '{self.mode}'")
         if self.k < 0 or self.mcmc < 1 or self.pairs < 1:
             raise ValueError("k >= 0, mcmc >= 1 and pairs >= 1 are required")
 

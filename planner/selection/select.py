@@ -2,64 +2,19 @@
 
 from __future__ import annotations
 
-import json
 import time
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import numpy as np
 import torch
 
+from planner.handoff import ChosenTuple, KeyPoses, MotionConfig, Roles
 from planner.kinematics.pose import orthonormal
-from planner.motion.sequence import KeyPoses, MotionConfig
 from planner.selection.context import SelectionContext, build_context
 from planner.selection.filter import STAGES, TupleFilter
-from planner.selection.sampler import SCENE, GuidedSampler, SamplerConfig
-from twin.files import atomic_write
+from planner.selection.result import Selection, _norm
+from planner.selection.sampler import BASELINE, SCENE, GuidedSampler, SamplerConfig
 
 W_CONF, W_PLAN = 0.4, 0.6  #: composite = 0.4 conf_norm + 0.6 (1 - planning_norm)
-
-
-@dataclass
-class Selection:
-    task: str
-    mode: str
-    seed: int
-    settings: dict
-    feasible: bool
-    reason: str = ""  #: why no tuple survived (empty when feasible)
-    key_poses: dict = field(default_factory=dict)  #: "pk","ho","rg","pl" -> (4, 4) list
-    q: dict = field(default_factory=dict)  #: key -> {arm: (6,) list}
-    confidence: dict = field(default_factory=dict)  #: "pk", "pl" discriminator confidence
-    energies: dict = field(default_factory=dict)  #: the chosen tuple's terms
-    composite: float = float("nan")
-    cf: int = 0  #: collision-free (feasible) tuples among the N final candidates
-    n: int = 0
-    lost: dict = field(default_factory=dict)  #: filter stage -> tuples lost there
-    mean_terms: dict = field(default_factory=dict)  #: batch means of every term
-    timings: dict = field(default_factory=dict)  #: [s] context, sample, filter, rank, total
-    alternatives: list = field(default_factory=list)  #: next-best survivors' key poses
-    #: the key configurations the filter checked for each alternative (same order)
-    alternatives_q: list = field(default_factory=list)
-    #: (holding, receiving) arms of the chosen tuple, and of each alternative
-    roles: list = field(default_factory=list)
-    alternatives_roles: list = field(default_factory=list)
-    #: mode `scene`: grasp counts per screening / exact stage (planner.selection.scene)
-    screen: dict = field(default_factory=dict)
-
-    def keyposes(self) -> KeyPoses:
-        return KeyPoses(**{k: np.array(v) for k, v in self.key_poses.items()})
-
-    def to_json(self) -> str:
-        return json.dumps(asdict(self), indent=1)
-
-    def save(self, path: str | Path) -> Path:
-        return atomic_write(path, self.to_json() + "\n")
-
-
-def _norm(v: np.ndarray) -> np.ndarray:
-    lo, hi = np.min(v), np.max(v)
-    return np.zeros_like(v) if hi - lo < 1e-12 else (v - lo) / (hi - lo)
 
 
 class Selector:
@@ -99,15 +54,49 @@ class Selector:
             from_trimesh_parts(task_.name, task_.object_parts(), task_.object_mass)
         )
         self.context_s = time.perf_counter() - t0
-        self._scene = None
+        self._scene = self._baseline = None
 
     def select(self, cfg: SamplerConfig, log=None) -> Selection:
+        """One selection in cfg.mode: the method's (Algorithm 1), `scene` or the baseline."""
         if cfg.mode == SCENE:
             from planner.selection.scene import SceneSelection
 
             if self._scene is None:
                 self._scene = SceneSelection(self)
             return self._scene.run(cfg, log=log)
+        if cfg.mode == BASELINE:
+            return self._baseline_selection(cfg)
+        return self._method(cfg, log)
+
+    def _baseline_selection(self, cfg: SamplerConfig) -> Selection:
+        """The adapted ReorientBot baseline as a Selection (one tuple, no configurations:
+        it checks single poses only, so motion solves every configuration)."""
+        from planner.selection.baseline import ReorientBotBaseline
+
+        if self._baseline is None:
+            self._baseline = ReorientBotBaseline(self.ctx, self.prior, disc=self.disc)
+        r = self._baseline.run(cfg.seed)
+        sel = Selection(
+            task=self.ctx.scene.task.name, mode=BASELINE, seed=cfg.seed,
+            settings={"n": self._baseline.n}, feasible=r.key_poses is not None, cf=r.cf,
+            n=r.checked, timings={"context_s": self.context_s, "total_s": r.time_s},
+            extra={"score": r.score, "combinations": r.combinations,
+                   "ik_feasible": r.ik_feasible},
+        )  # fmt: skip
+        if r.key_poses is None:
+            sel.reason = f"no collision-free combination among {r.checked} checked"
+        else:
+            T0, T1 = (
+                self.ctx.scene.task.T_world_object_init,
+                self.ctx.scene.task.T_world_object_target,
+            )
+            G_pk, G_pl = np.linalg.inv(T0) @ r.key_poses.pk, np.linalg.inv(T1) @ r.key_poses.pl
+            sel.tuples = [ChosenTuple(r.key_poses, Roles(self.ctx.holding, self.ctx.receiving),
+                                      G_pk=G_pk, G_pl=G_pl)]  # fmt: skip
+        return sel
+
+    def _method(self, cfg: SamplerConfig, log=None) -> Selection:
+        """Algorithm 1 in one of the method's modes, the exact filter, the ranking."""
         t0 = time.perf_counter()
         out = self.sampler.run(cfg, log=log)
         t1 = time.perf_counter()
@@ -160,21 +149,19 @@ class Selector:
             comp = W_CONF * _norm(c) + W_PLAN * (1 - _norm(planning))
             order = idx[np.argsort(-comp)]
             best = int(order[0])
-            H, R = self.ctx.holding, self.ctx.receiving
-            arm_of = {"pk": H, "ho": H, "prerg": R, "rg": R, "pl": R}
-
-            def configs(j):
-                return {k: {arm_of[k]: q.tolist()} for k, q in fr.q[j].items()}
-
-            sel.alternatives = [
-                {k: W[k][j].tolist() for k in ("pk", "ho", "rg", "pl")} for j in order[1:10]
+            roles = Roles(self.ctx.holding, self.ctx.receiving)
+            G_pk, G_pl = out.G_pk.numpy().astype(float), out.G_pl.numpy().astype(float)
+            sel.tuples = [
+                ChosenTuple(
+                    KeyPoses(*(W[k][j] for k in ("pk", "ho", "rg", "pl"))),
+                    roles,
+                    fr.q[j],
+                    G_pk[j],
+                    G_pl[j],
+                    (float(conf_pk[j]), float(conf_pl[j])),
+                )  # fmt: skip
+                for j in order[:10]
             ]
-            sel.alternatives_q = [configs(j) for j in order[1:10]]
-            sel.roles = [H, R]
-            sel.alternatives_roles = [[H, R] for _ in order[1:10]]
-            sel.key_poses = {k: W[k][best].tolist() for k in ("pk", "ho", "rg", "pl")}
-            sel.q = configs(best)
-            sel.confidence = {"pk": float(conf_pk[best]), "pl": float(conf_pl[best])}
             sel.energies = {k: float(v[best]) for k, v in terms.items()}
             sel.composite = float(comp.max())
         else:

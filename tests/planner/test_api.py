@@ -41,20 +41,64 @@ def test_plan_names_its_task_file_and_is_refused_when_it_changed(planned, t_bric
         plan_task(p)
 
 
+def _wrapped(a, b) -> float:
+    d = np.asarray(a, float) - np.asarray(b, float)
+    return float(np.abs((d + np.pi) % (2 * np.pi) - np.pi).max())
+
+
+#: a plan's key configurations and the tuple's configuration each must equal
+PLAN_POSES = {"prepick": "prepick", "pk": "pk", "ho": "ho", "prerg": "prerg", "rg": "rg",
+              "preplace": "preplace", "pl": "place"}  # fmt: skip
+
+
+def check_chosen_once(res) -> int:
+    """Every key configuration the plan visits is the selected tuple's (refined on the
+    model, within 0.02 rad) unless the plan lists it as solved by motion, with a fallback
+    recorded for it; -> how many were compared."""
+    p = res.plan
+    t = res.selection.tuples[p.scores["tuple_rank"]]
+    fell = {f["what"] for f in p.fallbacks}
+    compared = 0
+    for key, pose in PLAN_POSES.items():
+        if key not in p.key_configs:
+            continue
+        arm, q_sel = t.config(pose)
+        src = p.config_sources.get(pose)
+        if src == "selection":
+            assert q_sel is not None, pose
+            assert _wrapped(q_sel, p.key_configs[key][arm]) < 0.02, (pose, src)
+            compared += 1
+        else:  # solved by motion: only where the tuple gave none, or a recorded fallback
+            assert src == "motion", (pose, src)
+            assert q_sel is None or pose in fell or "rg" in fell, (pose, p.fallbacks)
+    return compared
+
+
 def test_motion_plans_from_the_configurations_the_filter_checked(planned):
     """Key configurations are chosen once: the selection filter's branches are the plan's
-    (refined on the model by at most a few mrad), for every key the filter checks."""
+    (refined on the model by at most a few mrad), for every pose motion visits."""
     _, res = planned
-    sel, p = res.selection, res.plan
-    rank = p.scores["tuple_rank"]
-    q_filter = sel.q if rank == 0 else sel.alternatives_q[rank - 1]
-    for key in ("pk", "ho", "prerg", "rg"):
-        ((arm, q_f),) = q_filter[key].items()
-        q_p = p.key_configs[key][arm]
-        assert np.abs(np.asarray(q_f) - q_p).max() < 0.02, key
-    # the place configuration sits `place_clearance` above PL on the same branch
-    ((arm, q_f),) = q_filter["pl"].items()
-    assert np.abs(np.asarray(q_f) - p.key_configs["pl"][arm]).max() < 0.1
+    assert check_chosen_once(res) >= 6
+
+
+@pytest.mark.parametrize("task", ["cup", "bridge_brick"])
+def test_the_built_in_tasks_plan_from_the_chosen_configurations(task):
+    res = plan(task, PlanConfig(seed=0))
+    assert res.ok, res.reason
+    assert check_chosen_once(res) >= 6
+
+
+def test_a_plan_config_motion_is_used_not_ignored():
+    """Planner.run(cfg) plans with cfg.motion: the filter and the motion are rebuilt on it."""
+    from planner.handoff import MotionConfig
+
+    planner = Planner("cup")
+    m = MotionConfig(pregrasp_offset=0.12)
+    planner.use_motion(m)
+    assert planner.motion is m and planner.selector.filter.motion is m
+    assert planner.sequence.cfg is m
+    planner.use_motion(MotionConfig(pregrasp_offset=0.12))  # equal: nothing rebuilt
+    assert planner.motion is m
 
 
 def test_attempts_record_every_try_and_failure_reason():

@@ -3,7 +3,7 @@
 import numpy as np
 
 from planner.api import PlanConfig, Planner
-from planner.motion.sequence import MotionConfig, pre_poses
+from planner.handoff import MotionConfig, pre_poses
 
 TASK = "mjcf/tasks/suite/suite_medium_03.xml"  # a t_brick under a ceiling, open at one side
 

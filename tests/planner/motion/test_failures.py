@@ -5,9 +5,9 @@ import numpy as np
 import planner.__main__ as cli
 from planner.api import EXIT_MOTION
 from planner.kinematics import AnalyticIK, fk_np
+from planner.motion import MotionError, SequencePlanner
 from planner.motion.cartesian import CartesianError, track_line
 from planner.motion.keyconfig import IKRefiner
-from planner.motion.sequence import MotionError, SequencePlanner
 from planner.motion.timing import time_path
 from twin.cell import UR12E_VMAX
 from twin.scene import build_scene
@@ -47,9 +47,11 @@ def test_motion_failure_exits_3_and_writes_nothing(tmp_path, monkeypatch, capsys
     import json
     from pathlib import Path
 
+    from planner.handoff import ChosenTuple, KeyPoses
     from planner.selection import Selection, Selector
 
     kp = json.loads((Path(__file__).parent / "data" / "cup_tuple.json").read_text())["key_poses"]
+    chosen = ChosenTuple(KeyPoses.of(kp), ("left", "right"), confidence=(0.9, 0.9))
 
     def fake_select(self, cfg, log=None):
         return Selection(
@@ -58,15 +60,14 @@ def test_motion_failure_exits_3_and_writes_nothing(tmp_path, monkeypatch, capsys
             seed=cfg.seed,
             settings={},
             feasible=True,
-            key_poses=kp,
-            confidence={"pk": 0.9, "pl": 0.9},
+            tuples=[chosen],
             energies={"smooth": 5.0, "regrasp": 0.0},
             cf=1,
             n=cfg.pairs,
             timings={"total_s": 0.1, "sample_s": 0.1, "filter_s": 0.0, "context_s": 0.0},
         )
 
-    def fail(self, key, q_key=None, roles=None):
+    def fail(self, chosen):
         raise MotionError("segment 'left lift -> handover': OMPL RRTConnect found no path in 2.0 s")
 
     monkeypatch.setattr(Selector, "select", fake_select)

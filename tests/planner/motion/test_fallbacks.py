@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from planner.handoff import ChosenTuple, held_width, pre_poses
 from planner.motion import KeyPoses, MotionConfig, MotionError, SequencePlanner, build_plan
 from planner.motion.collision import Held
-from planner.motion.sequence import held_width, pre_poses
 from planner.motion.verify import verify_plan
 from twin.pointcloud import perceive
 from twin.scene import build_scene
@@ -55,9 +55,14 @@ def _unreachable(monkeypatch, goal):
 def test_the_next_regrasp_branch_is_planned_when_the_chosen_one_is_unreachable(bridge, monkeypatch):
     scene, P, key, far, far_pre, near = bridge
     _unreachable(monkeypatch, far_pre)
-    res = SequencePlanner(scene, P).plan(key, {"rg": far, "prerg": far_pre})
+    roles = (scene.cell.holding_arm, scene.cell.receiving_arm)
+    res = SequencePlanner(scene, P).plan(ChosenTuple(key, roles, {"rg": far, "prerg": far_pre}))
     R = res.roles[1]
     assert res.planners[f"{R} regrasp branch"] == "alternative 1 (from home)"
+    # recorded, not silent: the plan lists the fallback and that motion chose RG here
+    assert [f["what"] for f in res.fallbacks if f["what"] == "rg"] == ["rg"]
+    assert "OMPL found no path" in next(f["reason"] for f in res.fallbacks if f["what"] == "rg")
+    assert res.sources["rg"] == res.sources["prerg"] == "motion"
     assert np.abs(res.key_configs["rg"][R] - far).max() > 0.3  # another branch ...
     assert np.abs(res.key_configs["rg"][R] - near).max() < 0.05  # ... the one nearest home
     plan = build_plan(scene, key, res)
@@ -72,7 +77,8 @@ def test_without_alternatives_the_failure_names_the_segment(bridge, monkeypatch)
     _unreachable(monkeypatch, far_pre)
     sp = SequencePlanner(scene, P, MotionConfig(regrasp_alternatives=0))
     with pytest.raises(MotionError, match="home -> pre-regrasp'.*no path"):
-        sp.plan(key, {"rg": far, "prerg": far_pre})
+        roles = (scene.cell.holding_arm, scene.cell.receiving_arm)
+        sp.plan(ChosenTuple(key, roles, {"rg": far, "prerg": far_pre}))
 
 
 def test_key_configurations_take_the_turn_nearest_the_arm():
@@ -124,7 +130,8 @@ def test_an_approach_through_the_wrist_singularity_stays_near_its_line():
     q_key = {k: np.array(v) for k, v in d["q_key"].items()}
     scene = build_scene(d["task"])
     P = perceive(scene).P_object
-    res = SequencePlanner(scene, P).plan(key, q_key, roles=tuple(d["roles"]))
+    chosen = ChosenTuple(key, d["roles"], q_key)
+    res = SequencePlanner(scene, P).plan(chosen)
     how = res.planners[f"{d['roles'][1]} approach regrasp"]
     assert "off the line" in how
     assert float(how.split("(")[1].split(" mm")[0]) <= 10.0
@@ -132,7 +139,7 @@ def test_an_approach_through_the_wrist_singularity_stays_near_its_line():
     assert v.ok, v.collisions[:2] or v.limit_violations[:2]
     strict = SequencePlanner(scene, P, MotionConfig(singular_line_tolerance=0.005))
     with pytest.raises(MotionError, match="approach regrasp"):
-        strict.plan(key, q_key, roles=tuple(d["roles"]))
+        strict.plan(chosen)
 
 
 def test_the_holding_arm_steps_aside_when_the_receiving_arm_has_no_way_home_past_it():
@@ -153,6 +160,8 @@ def test_the_holding_arm_steps_aside_when_the_receiving_arm_has_no_way_home_past
     sp._way_home(H, R)  # tries the plain way home first: it would be the only phase
     assert [ph.name for ph in sp.phases] == [f"{H} aside", f"{R} -> home", f"{H} -> home"]
     assert f"{H} aside" in sp.planners["R home"]
+    assert [f["what"] for f in sp.fallbacks] == [f"{R} -> home"]  # recorded with its reason
+    assert f"{H} aside" in sp.fallbacks[0]["reason"]
     for a in (H, R):
         np.testing.assert_allclose(sp.q[a], home(a))
     ck, q = CellChecker(scene), dict(start)

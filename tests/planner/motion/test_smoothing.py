@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from planner.motion.collision import CellChecker, SpherePrecheck
+from planner.motion.collision import CellChecker
 from planner.motion.paths import interpolate, path_length, plan_path, segment_free, shortcut
+from planner.motion.precheck import SpherePrecheck
 from planner.motion.timing import (
     jerk_ratio,
     optimal_duration,

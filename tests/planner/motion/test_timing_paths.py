@@ -101,7 +101,7 @@ def test_path_check_and_timed_check_agree():
     accepts the straight move that its 2 ms timing runs through; with the segments checked
     at the samples their timing visits (what SequencePlanner.move retries with), every 2 ms
     sample of the corner-stopping timing of the returned path is free."""
-    from planner.motion.sequence import sampled_segment_check
+    from planner.motion.segments import sampled_segment_check
     from planner.motion.timing import time_stops
 
     J = np.array([25.0, 25.0, 30.0, 40.0, 40.0, 40.0])

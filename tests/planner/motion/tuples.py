@@ -12,9 +12,10 @@ import numpy as np
 
 from planner.grasp.labels import GraspLabeler, antipodal_candidates
 from planner.grasp.objects import from_trimesh_parts
+from planner.handoff import KeyPoses, held_width
+from planner.handoff import offset_pose as _offset
 from planner.kinematics import AnalyticIK
 from planner.motion.collision import CellChecker, Held
-from planner.motion.sequence import KeyPoses, _offset, held_width
 from twin.pointcloud import perceive
 from twin.scene import Scene
 
@@ -43,7 +44,7 @@ def object_grasps(scene: Scene, n: int = 2000, seed: int = 0) -> np.ndarray:
 
 def search_plan(scene: Scene, seed: int = 0, attempts: int = 40):
     """(KeyPoses, MotionResult) of the first candidate tuple that motion planning accepts."""
-    from planner.motion.sequence import MotionError, SequencePlanner
+    from planner.motion import MotionError, SequencePlanner
 
     sp = SequencePlanner(scene, perceive(scene, n_object=1024).P_object)
     errors = []

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from planner.motion.sequence import MotionConfig, held_width
+from planner.handoff import ChosenTuple, KeyPoses, MotionConfig, Roles, held_width
 from planner.selection import SCENE, SamplerConfig, SceneConfig, Selector
 from planner.selection.filter import TupleFilter
 from planner.selection.resample import (
@@ -144,31 +144,34 @@ def test_an_object_in_front_of_the_right_arm_is_picked_by_the_right_arm(tmp_path
     sel = Selector(str(path))
     s = sel.select(SamplerConfig(mode=SCENE, seed=0, pairs=48, scene=SMALL))
     assert s.feasible, s.reason
-    assert s.roles == ["right", "left"]  # the cell config's roles are left picks, right places
-    assert set(s.q["pk"]) == {"right"} and set(s.q["pl"]) == {"left"}
-    assert all(r == ["right", "left"] for r in s.alternatives_roles)
+    # the cell config's roles are left picks, right places
+    assert s.best.roles == Roles("right", "left")
+    assert s.best.config("pk")[0] == "right" and s.best.config("pl")[0] == "left"
+    assert all(t.roles == Roles("right", "left") for t in s.tuples)
     # with the cell's roles as a constraint there is nothing to find
     c = sel.select(SamplerConfig(mode=SCENE, seed=0, pairs=48, scene=SceneConfig(
         proposals=96, keep=12, handovers=4, max_batches=1, roles="cell")))  # fmt: skip
     assert not c.feasible and "out of reach" in c.reason
 
 
-def test_the_api_passes_the_roles_to_motion():
-    from planner.api import _tuple_roles
-    from planner.selection.select import Selection
-
-    s = Selection("t", "scene", 0, {}, True, roles=["right", "left"],
-                  alternatives_roles=[["left", "right"]])  # fmt: skip
-    assert _tuple_roles(s, 0) == ("right", "left") and _tuple_roles(s, 1) == ("left", "right")
-    assert _tuple_roles(Selection("t", "full", 0, {}, True), 0) is None
+def test_the_api_passes_each_tuples_roles_and_configurations_to_motion():
+    """A ChosenTuple carries its roles and the configurations of every pose it checked;
+    motion takes both from it (no dict-shaped tuples, no roles looked up by rank)."""
+    kp = KeyPoses(*(np.eye(4) for _ in range(4)))
+    t = ChosenTuple(kp, ("right", "left"), {"pk": np.zeros(6), "place": np.ones(6)})
+    assert t.roles == Roles("right", "left") and t.config("pk")[0] == "right"
+    assert t.config("place")[0] == "left" and t.config("prerg") == ("left", None)
+    back = ChosenTuple.from_dict(t.to_dict())
+    assert back.roles == t.roles and np.array_equal(back.q["place"], np.ones(6))
+    with pytest.raises(ValueError, match="unknown key configuration"):
+        ChosenTuple(kp, ("left", "right"), {"lift": np.zeros(6)})
 
 
 # --- the filter checks the motion's pre-poses ---------------------------------------------
 def test_a_blocked_place_pose_or_pre_place_is_rejected_by_the_filter(cup):
     s = cup.select(SamplerConfig(mode=SCENE, seed=0, pairs=48, scene=SMALL))
     assert s.feasible, s.reason
-    kp, R = s.keyposes(), s.roles[1]
-    H = s.roles[0]
+    kp, (H, R) = s.best.key_poses, s.best.roles
     P = cup.ctx.perception.P_object
 
     def place(motion):
@@ -182,7 +185,7 @@ def test_a_blocked_place_pose_or_pre_place_is_rejected_by_the_filter(cup):
     assert place(MotionConfig(pregrasp_offset=1.5)).lost == "pl_pre"
     # the same tuple through the whole filter: rejected there, not left to the motion
     f = TupleFilter(cup.ctx.scene, P, MotionConfig(place_clearance=-0.03))
-    r = f.run(kp.pk[None], kp.ho[None], kp.rg[None], kp.pl[None], roles=tuple(s.roles))
+    r = f.run(kp.pk[None], kp.ho[None], kp.rg[None], kp.pl[None], roles=tuple(s.best.roles))
     assert r.cf == 0 and r.lost["pl_pre"] == 1
 
 
@@ -190,13 +193,13 @@ def test_the_handover_is_checked_with_both_grippers_closed_and_the_release_openi
     """The filter's handover state: both grippers on the object, then the holding one at
     the first free opening of the motion's release widths; grippers that touch there are
     rejected by the filter (rg_collision), not left to the motion."""
-    from planner.motion.sequence import release_widths
+    from planner.handoff import release_widths
 
     s = cup.select(SamplerConfig(mode=SCENE, seed=0, pairs=48, scene=SMALL))
     assert s.feasible, s.reason
-    H, R = s.roles
-    q = {k: np.asarray(next(iter(v.values()))) for k, v in s.q.items()}
-    kp = s.keyposes()
+    H, R = s.best.roles
+    q = s.best.q
+    kp = s.best.key_poses
     f = cup.filter
     G_pk = np.linalg.inv(kp.pk) @ f.T0
     G_pl = np.linalg.inv(kp.pl) @ f.T1
@@ -357,8 +360,8 @@ def test_closed_fingers_under_the_support_are_screened_out_and_the_exact_check_a
     """A top-down pick whose closed fingertips end 4 mm inside the table is rejected before
     pairing (`pick_fingers`); 4 mm above the table it is not; the exact checker, fingers
     closed at the same width, agrees on both."""
+    from planner.handoff import held_width
     from planner.motion.collision import Held
-    from planner.motion.sequence import held_width
     from twin.gripper import gripper_geometry
 
     ss = SceneSelection(cup)

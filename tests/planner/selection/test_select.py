@@ -22,7 +22,10 @@ def test_same_seed_same_selection(cup):
     a = cup.select(SamplerConfig(seed=3, **SMALL))
     b = cup.select(SamplerConfig(seed=3, **SMALL))
     c = cup.select(SamplerConfig(seed=4, **SMALL))
-    assert a.key_poses == b.key_poses and a.cf == b.cf and a.mean_terms == b.mean_terms
+    assert a.cf == b.cf and a.mean_terms == b.mean_terms and len(a.tuples) == len(b.tuples)
+    for x, y in zip(a.tuples, b.tuples, strict=True):
+        assert all(np.array_equal(x.key_poses.as_dict()[k], y.key_poses.as_dict()[k])
+                   for k in ("pk", "ho", "rg", "pl"))  # fmt: skip
     assert a.mean_terms != c.mean_terms
 
 
@@ -37,9 +40,11 @@ def test_every_mode_runs_and_reports(cup, mode):
     assert later <= s.cf and s.feasible == (later < s.cf)
     assert set(s.timings) >= {"sample_s", "filter_s", "total_s"}
     if s.feasible:
-        assert set(s.key_poses) == {"pk", "ho", "rg", "pl"}
+        # every configuration motion visits, as the filter checked it
+        assert set(s.best.q) == {"prepick", "pk", "ho", "prerg", "rg", "pl", "preplace",
+                                 "place"}  # fmt: skip
         assert 0.0 <= s.confidence["pk"] <= 1.0 and 0.0 <= s.confidence["pl"] <= 1.0
-        T = np.array(s.key_poses["pk"])
+        T = s.best.key_poses.pk
         np.testing.assert_allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-9)
 
 
@@ -113,8 +118,8 @@ def test_pad_tilt_limit_rejects_grasps_that_would_turn_the_object(cup):
 
 
 def test_survivors_can_wait_at_their_pre_regrasp_pose():
+    from planner.handoff import MotionConfig, held_width
     from planner.motion.collision import Held
-    from planner.motion.sequence import MotionConfig, held_width
 
     sel = Selector("t_brick")
     f = sel.filter
@@ -122,7 +127,7 @@ def test_survivors_can_wait_at_their_pre_regrasp_pose():
     # backed off from RG (none of its IK branches there is collision-free)
     s = sel.select(SamplerConfig(seed=6))
     assert s.feasible
-    kp = s.keyposes()
+    kp = s.best.key_poses
     H, R = sel.ctx.holding, sel.ctx.receiving
     task = sel.ctx.scene.task
     G_pk = np.linalg.inv(kp.pk) @ task.T_world_object_init
@@ -131,7 +136,7 @@ def test_survivors_can_wait_at_their_pre_regrasp_pose():
     prerg[:3, 3] -= MotionConfig.pregrasp_offset * kp.rg[:3, 2]
     sol = f._ik(R, prerg[None])
     width = {H: held_width(G_pk, f.P), R: min(f.stroke, held_width(G_pl, f.P) + f.clearance)}
-    q_ho = np.array(s.q["ho"][H])
+    q_ho = np.array(s.best.q["ho"])
     free = f.checker.free_branches(R, sol.q[0], sol.ok[0], {H: q_ho}, width=width,
                                    held=Held(H, G_pk))  # fmt: skip
     assert free.any()

@@ -1,0 +1,270 @@
+"""The hand-off from selection to motion: what a chosen tuple is, and the poses it implies.
+
+Selection (every mode, and the ReorientBot baseline) returns ranked `ChosenTuple`s; motion
+(planner.motion.sequence) plans from them. Both import this module and nothing of each
+other, so the poses the filter checks (`pre_poses`, from one `MotionConfig`) are the poses
+the motion visits, and the configurations it checked there are the ones motion plans from.
+
+    ChosenTuple.key_poses   KeyPoses: PK, HO, RG, PL (world T_world_grasp)
+    ChosenTuple.roles       Roles: the holding and the receiving arm
+    ChosenTuple.q           pose -> (6,) of the arm that visits it (CONFIG_POSES), any subset
+    ChosenTuple.G_pk, G_pl  the pick and place grasps in the object frame
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from twin.gripper import gripper_geometry
+
+KEYS = ("pk", "ho", "rg", "pl")
+HOLDING, RECEIVING = "holding", "receiving"
+#: every configuration a chosen tuple can carry, in the order motion visits them, and whose
+#: it is: prepick, pick (holding arm); handover (holding); pre-regrasp, regrasp (receiving);
+#: pl (the key pose itself, the method's PL), pre-place and place (`place_clearance` above
+#: PL, where the receiving arm lets go)
+CONFIG_POSES: dict[str, str] = {
+    "prepick": HOLDING,
+    "pk": HOLDING,
+    "ho": HOLDING,
+    "prerg": RECEIVING,
+    "rg": RECEIVING,
+    "pl": RECEIVING,
+    "preplace": RECEIVING,
+    "place": RECEIVING,
+}
+
+
+class Roles(NamedTuple):
+    """The arm that picks and hands over (holding) and the one that regrasps and places; a
+    (holding, receiving) pair wherever a pair is expected."""
+
+    holding: str
+    receiving: str
+
+    @classmethod
+    def of(cls, r: Roles | Mapping | tuple | list) -> Roles:
+        """From a Roles, a {"holding", "receiving"} mapping or a (holding, receiving) pair."""
+        if isinstance(r, Roles):
+            return r
+        if isinstance(r, Mapping):
+            return cls(str(r[HOLDING]), str(r[RECEIVING]))
+        h, rc = r
+        return cls(str(h), str(rc))
+
+    def arm(self, pose: str) -> str:
+        """The arm that visits `pose` (a CONFIG_POSES name)."""
+        return self.holding if CONFIG_POSES[pose] == HOLDING else self.receiving
+
+    def swapped(self) -> Roles:
+        return Roles(self.receiving, self.holding)
+
+    def as_dict(self) -> dict[str, str]:
+        return {HOLDING: self.holding, RECEIVING: self.receiving}
+
+
+@dataclass(frozen=True)
+class KeyPoses:
+    pk: np.ndarray  #: (4, 4) T_world_grasp, holding arm picks
+    ho: np.ndarray  #: (4, 4) holding arm at the handover
+    rg: np.ndarray  #: (4, 4) receiving arm regrasps
+    pl: np.ndarray  #: (4, 4) receiving arm places
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return {k: getattr(self, k) for k in KEYS}
+
+    @classmethod
+    def of(cls, kp: KeyPoses | Mapping) -> KeyPoses:
+        if isinstance(kp, KeyPoses):
+            return kp
+        return cls(**{k: np.array(kp[k], float) for k in KEYS})
+
+
+@dataclass(frozen=True, eq=False)
+class ChosenTuple:
+    """One selected tuple, everything motion needs to plan it (frozen)."""
+
+    key_poses: KeyPoses
+    roles: Roles
+    #: pose (CONFIG_POSES) -> (6,) [rad] of roles.arm(pose), the branch the filter checked;
+    #: a pose missing here is solved by motion (and recorded as such in the plan)
+    q: Mapping[str, np.ndarray] = field(default_factory=dict)
+    G_pk: np.ndarray | None = None  #: (4, 4) pick grasp, object frame (T_object_grasp)
+    G_pl: np.ndarray | None = None  #: (4, 4) place grasp, object frame
+    confidence: tuple[float, float] = (float("nan"), float("nan"))  #: discriminator PK, PL
+    #: the place passed without a free pre-place and retreat: motion moves into the place
+    #: itself and leaves without the straight retreat
+    direct_place: bool = False
+
+    def __post_init__(self):
+        bad = set(self.q) - set(CONFIG_POSES)
+        if bad:
+            raise ValueError(f"unknown key configuration(s) {sorted(bad)}")
+        object.__setattr__(self, "roles", Roles.of(self.roles))
+        object.__setattr__(self, "key_poses", KeyPoses.of(self.key_poses))
+        object.__setattr__(
+            self, "q", {k: np.asarray(v, float).copy() for k, v in self.q.items() if v is not None}
+        )
+
+    def config(self, pose: str) -> tuple[str, np.ndarray | None]:
+        """(arm, its chosen configuration at `pose` or None)."""
+        return self.roles.arm(pose), self.q.get(pose)
+
+    def to_dict(self) -> dict:
+        def arr(a):
+            return None if a is None else np.asarray(a, float).tolist()
+
+        return {
+            "key_poses": {k: arr(v) for k, v in self.key_poses.as_dict().items()},
+            "roles": self.roles.as_dict(),
+            "q": {k: arr(v) for k, v in self.q.items()},
+            "G_pk": arr(self.G_pk),
+            "G_pl": arr(self.G_pl),
+            "confidence": list(self.confidence),
+            "direct_place": self.direct_place,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> ChosenTuple:
+        def arr(a):
+            return None if a is None else np.asarray(a, float)
+
+        return cls(
+            key_poses=KeyPoses.of(d["key_poses"]),
+            roles=Roles.of(d["roles"]),
+            q={k: arr(v) for k, v in d.get("q", {}).items()},
+            G_pk=arr(d.get("G_pk")),
+            G_pl=arr(d.get("G_pl")),
+            confidence=tuple(float(c) for c in d.get("confidence", (np.nan, np.nan))),
+            direct_place=bool(d.get("direct_place", False)),
+        )
+
+
+@dataclass
+class MotionConfig:
+    pregrasp_offset: float = 0.10  #: [m] back along the grasp z before pick/regrasp/place
+    lift_height: float = 0.15  #: [m] straight up after the pick
+    retreat_offset: float = 0.10  #: [m] back along the grasp z after a release
+    open_width: float | None = None  #: [m] opening before grasps (None: full stroke)
+    release_clearance: float = 0.02  #: [m] a release opens to the held width plus this
+    pregrasp_clearance: float = 0.03  #: [m] before a grasp the gripper opens to its width + this
+    place_clearance: float = 0.004  #: [m] the place approach stops this high above the target
+    speed_scale: float | None = None  #: fraction of the planner's full speed (None: cell)
+    accel_limits: np.ndarray | None = None  #: (6,) [rad/s^2] (None: cell)
+    jerk_limits: np.ndarray | None = None  #: (6,) [rad/s^3] (None: cell)
+    cartesian_speed: float | None = None  #: [m/s] TCP speed on approach/lift/retreat (None: cell)
+    #: OMPL's work per query in validity checks (not seconds: the result does not depend on
+    #: the machine's load), the queries per free segment (RRTConnect near the straight line
+    #: twice, over the joint range, BKPIECE1) and a wall-clock safety net per segment
+    ompl_check_budget: int = 20000
+    ompl_attempts: int = 4
+    ompl_timeout_s: float = 10.0  #: [s]
+    check_resolution: float = 0.01  #: [rad] dense check of planner segments and shortcuts
+    parallel: bool = True  #: let both arms move together where that is collision-free
+    line_tolerance: float = 0.005  #: [m] an approach may leave its straight line by this
+    #: [m] ... and by this where the line cannot be tracked (a wrist singularity on it)
+    singular_line_tolerance: float = 0.010
+    direct: bool = True  #: pick -> handover and regrasp -> place as one free move when free
+    lift_heights: tuple = (0.03, 0.06)  #: [m] shorter lifts tried before lift_height
+    #: [m] when no lift is free (a ceiling or shelf over the object) the pick is extracted
+    #: the way the gripper came in: raised this much off its support and backed off along
+    #: the approach by pregrasp_offset (pre_poses()["extract"]), then planned to HO
+    extract_lift: float = 0.01
+    shortcut_iters: int = 40  #: random shortcuts after the greedy pass on planner paths
+    #: other RG branches (nearest home first) tried when OMPL finds no way from home to the
+    #: pre-regrasp of the chosen one (a pocket behind the table edge, say); each is a
+    #: fallback the plan records with its reason
+    regrasp_alternatives: int = 2
+    #: the batched sphere pre-check in front of the exact check on dense checks; off by
+    #: default: on this cell's queries it rejected no state the exact check had to (what
+    #: blocks paths here is held-object, finger and within-clearance contact), so it only
+    #: added time (make motion-bench measures it)
+    sphere_precheck: bool = False
+
+    def same_as(self, other: MotionConfig) -> bool:
+        """Field by field equality (array fields compared by value)."""
+        for k in self.__dataclass_fields__:
+            a, b = getattr(self, k), getattr(other, k)
+            if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+                if a is None or b is None or not np.array_equal(a, b):
+                    return False
+            elif a != b:
+                return False
+        return True
+
+
+def held_width(T_grasp_object: np.ndarray, P_object: np.ndarray) -> float:
+    """Pad opening [m] when closed on the object: the widest object point between the pads."""
+    g = gripper_geometry()
+    P = P_object @ T_grasp_object[:3, :3].T + T_grasp_object[:3, 3]
+    hy, hz = g.pad_half_size[1], g.pad_half_size[2]
+    inside = (np.abs(P[:, 1]) <= hy) & (np.abs(P[:, 2] - g.pad_center_z) <= hz)
+    if not inside.any():
+        return 0.0
+    return float(min(g.stroke, 2 * np.abs(P[inside, 0]).max()))
+
+
+def pregrasp_width(held_w: float, cfg: MotionConfig, stroke: float | None = None) -> float:
+    """[m] the opening before a grasp whose held width is held_w: the motion opens to it
+    before the pick and the regrasp; the selection filter checks the pre-poses with it."""
+    stroke = gripper_geometry().stroke if stroke is None else stroke
+    return float(min(stroke, held_w + cfg.pregrasp_clearance))
+
+
+def release_widths(held_w: float, cfg: MotionConfig, stroke: float | None = None) -> list:
+    """[m] the openings a release tries, widest first: held width + release_clearance, then
+    narrower ones down to 2 mm past the held width (clear of the other gripper at the
+    handover, of a bin wall at the place). The motion opens to the first that is free; the
+    selection filter checks the same list."""
+    stroke = gripper_geometry().stroke if stroke is None else stroke
+    extra = (cfg.release_clearance, 0.015, 0.01, 0.007, 0.004, 0.002)
+    return [float(min(stroke, held_w + e)) for e in extra]
+
+
+def offset_pose(T: np.ndarray, back: float = 0.0, up: float = 0.0) -> np.ndarray:
+    """T moved `back` [m] against its approach axis (-z) and `up` [m] along world z; works on
+    one (4, 4) pose or a batch (..., 4, 4)."""
+    out = np.array(T, dtype=float, copy=True)
+    out[..., :3, 3] = out[..., :3, 3] - back * out[..., :3, 2]
+    out[..., 2, 3] += up
+    return out
+
+
+def pre_poses(key: KeyPoses | dict, cfg: MotionConfig) -> dict[str, np.ndarray]:
+    """The intermediate poses the sequence visits besides the four key poses, from one
+    MotionConfig: the selection filter checks them and the motion plans through them, so both
+    use this function. Works on single poses (4, 4) or batches (N, 4, 4).
+
+    prepick / prerg: the grasp backed off along its approach; lift: the pick raised;
+    extract: the pick backed off along its approach, just off its support; short_lifts: the
+    pick raised by each of lift_heights (a list, highest first);
+    ho_retreat: the holding gripper backed off after the handover; place: the place pose
+    `place_clearance` above the target; preplace: from above, straight above it, from the
+    side (a shelf), backed off along the approach just above the support.
+    """
+    k = key.as_dict() if isinstance(key, KeyPoses) else key
+    pl = np.asarray(k["pl"], float)
+    from_above = pl[..., 2, 2] < -0.5
+    side = offset_pose(pl, back=cfg.pregrasp_offset, up=cfg.place_clearance)
+    above = offset_pose(pl, up=cfg.pregrasp_offset)
+    preplace = np.where(from_above[..., None, None], above, side)
+    place = offset_pose(pl, up=cfg.place_clearance)
+    pk = k["pk"]
+    return {
+        "prepick": offset_pose(pk, back=cfg.pregrasp_offset),
+        "lift": offset_pose(pk, up=cfg.lift_height),
+        "extract": offset_pose(pk, back=cfg.pregrasp_offset, up=cfg.extract_lift),
+        # the shorter lifts, highest first: a list of poses (or batches)
+        "short_lifts": [offset_pose(pk, up=h) for h in sorted(cfg.lift_heights, reverse=True)],
+        "prerg": offset_pose(k["rg"], back=cfg.pregrasp_offset),
+        # halfway along the regrasp approach (the filter checks the line between the ends)
+        "prerg_mid": offset_pose(k["rg"], back=cfg.pregrasp_offset / 2),
+        "ho_retreat": offset_pose(k["ho"], back=cfg.retreat_offset),
+        "place": place,
+        "preplace": preplace,
+        "pl_retreat": offset_pose(place, back=cfg.retreat_offset),
+    }

@@ -1,0 +1,114 @@
+"""Failure reasons of the scene-aware selection: one line that says which pose fails, why,
+and what to change, from the counts of what removed the candidates.
+
+A mixin of planner.selection.scene.SceneSelection (its state is set up there)."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+
+from planner.selection.scene_base import GRASP_FAULTS
+
+
+class Reasons:
+    """Why a scene selection found no feasible tuple."""
+
+    def _blockers(self, stage_prefix: str) -> list[str]:
+        """What collided most in the exact checks of these stages (at most 3 names)."""
+        cnt = Counter()
+        for st, c in self.s.filter.blockers.items():
+            if st.startswith(stage_prefix):
+                cnt.update(c)
+        names = Counter()
+        for k, v in cnt.items():
+            kind, _, geom = k.partition(": ")
+            if kind == "robot-robot":
+                names["the other arm"] += v
+            elif kind == "robot-object":  # the gripper into the object it is to grasp
+                names["the object itself"] += v
+            elif not geom.startswith(("left/", "right/")):
+                names[geom] += v
+        return [n for n, _ in names.most_common(3)]
+
+    def reason(self, sel, counts: Counter, arms_for: dict) -> str:
+        """One line that says which pose fails, why, and what to change."""
+        task = self.ctx.scene.task
+        for u, what, T_obj, pre in (
+            ("pick", "object", task.T_world_object_init, "pk"),
+            ("place", "target", task.T_world_object_target, "pl"),
+        ):
+            arms = arms_for[u]
+            n = counts[f"{u}_proposed"]
+            ok = sum(counts[f"{u}_{a}_ok"] for a in arms)
+            if ok:
+                continue
+            p = T_obj[:3, 3]
+            dist = min(float(np.linalg.norm(p - self.base_pos[a])) for a in arms)
+            grasp = counts[f"{u}_grasp"]
+            sdf = sum(counts[f"{u}_{k}"] for k in ("sdf", "fingers", "gripper"))
+            rest = n - sdf
+            ik = min(counts[f"{u}_{a}_ik"] + counts[f"{u}_{a}_{pre}_ik"] for a in arms)
+            who = "either arm" if len(arms) > 1 else f"the {arms[0]} arm"
+            if rest > 0 and ik >= rest:
+                return (
+                    f"the {what} at ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m is out of reach of "
+                    f"{who}: {ik} of {rest} collision-free {u} grasps have no IK solution "
+                    f"({dist:.2f} m from the nearest arm base); move it closer to an arm"
+                )
+            exact = min(
+                counts[f"{u}_{a}_{pre}_collision"] + counts[f"{u}_{a}_{pre}_pre"] for a in arms
+            )
+            if grasp and (grasp >= rest - ik or exact == 0):
+                why = sorted(((counts[f"{u}_grasp_{k}"], v) for k, v in GRASP_FAULTS.items()
+                              if counts[f"{u}_grasp_{k}"]), reverse=True)  # fmt: skip
+                why = ", ".join(f"{c} {v}" for c, v in why[:4]) or "poor grasps"
+                return (
+                    f"no {u} grasp is good enough: of the {grasp} most clear of the scene "
+                    f"(of {n} proposed), {why}; check the object's size and what is around "
+                    f"the {what}"
+                )
+            hit = self._blockers(pre)
+            blockers = ", ".join(hit) or "the table or fixtures"
+            around = ", ".join(b for b in hit if b != "the object itself") if hit else blockers
+            link = min(counts[f"{u}_{a}_link"] for a in arms)
+            return (
+                f"the {u} is blocked on every side by {blockers}: of {n} {u} grasps "
+                f"proposed, {sdf} collide with the scene and {link} with the arm in the "
+                f"screen, {ik} are out of reach, {grasp} are poor grasps, and all {exact} "
+                f"checked exactly collide (gripper, arm or approach); "
+                + (
+                    f"move the {what} away from {around} or give the gripper room"
+                    if around
+                    else "check the object's size and shape against the gripper's"
+                )
+            )
+        stages = {k: v for k, v in sel.lost.items() if v}
+        worst = max(stages, key=stages.get) if stages else "none"
+        n_hit = max(counts["pairs_overlap"], counts["pairs_grippers_hit"])
+        crowded = counts["pairs"] and n_hit >= 0.9 * counts["pairs"]
+        if worst in ("rg_collision", "none") and crowded:
+            return (
+                f"the grippers overlap on the object in {n_hit} of "
+                f"{counts['pairs']} pick/place pairs and collide at the regrasp in "
+                f"{sel.lost['rg_collision']} of {sel.n} tuples: it is too small for two "
+                "grippers at once (a larger object, or a target pose that leaves room for "
+                "other grasps)"
+            )
+        hint = {
+            "ho_screen": "no handover pose is reachable for both arms: widen the cell's "
+            "handover region or move it between the arms",
+            "ho_collision": "the holding arm collides at the handover "
+            f"({', '.join(self._blockers('ho')) or 'the scene'}): move the handover region",
+            "rg_collision": "the grippers (or arms) collide at the regrasp: the object is "
+            "too small for two grippers, or the handover region too tight",
+            "ho_ik": "the handover is out of reach of the holding arm: move the region",
+            "rg_ik": "the regrasp is out of reach of the receiving arm: move the region",
+            "ho_pre": "the holding arm cannot back off after the handover",
+        }.get(worst, "")
+        return (
+            f"none among {sel.n} tuples: picks and places are feasible but "
+            + ", ".join(f"{k} {v}" for k, v in stages.items())
+            + f" (most at {worst}{': ' + hint if hint else ''})"
+        )
