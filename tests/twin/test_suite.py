@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 import trimesh
 
+import twin.suite.generate as generate_mod
+from tests.twin.model_arrays import model_diffs
 from twin.cell import load_cell
 from twin.scene import build_scene
 from twin.suite.checks import REST_TOL_M, rest_check
@@ -40,16 +42,34 @@ def _files(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
 
 
-def test_same_seed_same_bytes_as_committed(tmp_path):
+def test_same_seed_same_bytes_and_the_committed_models(tmp_path, monkeypatch):
+    """The generator (MjSpec) draws the committed tasks: its own model of each task is the
+    committed file's model exactly; the file it writes (MjSpec's XML: 6 digits of the
+    normalised quaternions) compiles to it within 1e-6. The committed files are the text of
+    the earlier writer, kept: the same models."""
     names = [f"suite_{t}_{i:02d}" for t, i in SAMPLE]
+    specs = {}
+    text = generate_mod.task_text
+
+    def keep(spec, header):
+        specs[spec.modelname] = spec.copy().compile()
+        return text(spec, header)
+
+    monkeypatch.setattr(generate_mod, "task_text", keep)
     a, b = tmp_path / "a", tmp_path / "b"
     generate(seed=0, out=a, names=names, log=None)
     generate(seed=0, out=b, names=names, log=None)
     fa, fb = _files(a), _files(b)
     assert fa == fb
     assert any(k.endswith(".stl") for k in fa)  # the sample has mesh parts
-    for rel, data in fa.items():  # and the committed files are what the generator makes
-        assert (SUITE_DIR / rel).read_bytes() == data, rel
+    for rel, data in fa.items():
+        if rel.endswith(".stl"):
+            assert (SUITE_DIR / rel).read_bytes() == data, rel
+    for name in names:
+        committed = mujoco.MjModel.from_xml_path(str(SUITE_DIR / f"{name}.xml"))
+        assert model_diffs(specs[name], committed) == [], name
+        written = mujoco.MjModel.from_xml_path(str(a / f"{name}.xml"))
+        assert model_diffs(written, committed, tol=1e-6) == [], name
 
 
 def test_other_seed_differs():

@@ -95,3 +95,20 @@ def test_builtin_tasks_need_reorientation(name):
     assert task.reorientation_deg >= 90.0 - 1e-3
     assert task.difficulty in ("easy", "medium", "hard")
     assert 0.1 < task.object_mass < 0.6
+
+
+def test_builtin_generator_writes_the_committed_models(tmp_path):
+    """twin.builtin_tasks (MjSpec) regenerates the three task files as the same models as the
+    committed ones (their text is the earlier writer's, kept)."""
+    import mujoco
+
+    from tests.twin.model_arrays import model_diffs
+    from twin.builtin_tasks import main
+    from twin.task import TASK_DIR
+
+    main(tmp_path)
+    for name in BUILTIN_TASKS:
+        new = mujoco.MjModel.from_xml_path(str(tmp_path / f"{name}.xml"))
+        old = mujoco.MjModel.from_xml_path(str(TASK_DIR / f"{name}.xml"))
+        assert model_diffs(new, old) == [], name
+        assert load_task(tmp_path / f"{name}.xml").difficulty == load_task(name).difficulty
