@@ -1,19 +1,24 @@
 """Write calibration results into the cell config: the file a person edits keeps its comments.
 
-Only the lines that change are rewritten (the other arm's base_pos/base_quat, or the
-top-level `servo:` section). The new text is validated by twin.cell.load_cell before it
-replaces the file; the previous file is kept beside it as `<name>.bak-<UTC stamp>`. The
-rename is atomic: a reader sees the old config or the new one.
+The YAML goes through ruamel.yaml's round trip (comments, key order, flow style and the
+numbers' spelling kept): only the values that change are rewritten (the other arm's
+base_pos/base_quat, or the top-level `servo:` section), each with a comment naming the
+change. The new text is validated by twin.cell.load_cell before it replaces the file; the
+previous file is kept beside it as `<name>.bak-<UTC stamp>`. The rename is atomic: a reader
+sees the old config or the new one.
 """
 
 from __future__ import annotations
 
+import io
 import os
-import re
 from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
+from ruamel.yaml import YAML
+from ruamel.yaml.comments import CommentedMap, CommentedSeq
+from ruamel.yaml.error import YAMLError
 
 from twin.cell import CellConfig, CellConfigError, load_cell
 from twin.files import atomic_write
@@ -23,71 +28,71 @@ class CellWriteError(RuntimeError):
     """The cell config could not be updated (it is left as it was)."""
 
 
-def _fmt(v) -> str:
-    return "[" + ", ".join(repr(round(float(x), 9) + 0.0) for x in v) + "]"
+def _yaml() -> YAML:
+    y = YAML()  # round trip
+    y.width = 4096  # never fold a long line
+    y.representer.add_representer(
+        type(None), lambda r, _: r.represent_scalar("tag:yaml.org,2002:null", "null")
+    )
+    return y
+
+
+def _load(text: str) -> CommentedMap:
+    try:
+        doc = _yaml().load(text)
+    except YAMLError as e:
+        msg = str(e).splitlines()[0]
+        raise CellWriteError(f"the cell config is not valid YAML ({msg})") from None
+    if not isinstance(doc, CommentedMap):
+        raise CellWriteError("the cell config is not a YAML mapping")
+    return doc
+
+
+def _dump(doc: CommentedMap) -> str:
+    buf = io.StringIO()
+    _yaml().dump(doc, buf)
+    return buf.getvalue()
+
+
+def _flow(value):
+    """A list or dict written on one line ([...] / {...})."""
+    out = CommentedSeq(value) if isinstance(value, list) else CommentedMap(value)
+    out.fa.set_flow_style()
+    return out
+
+
+def _numbers(v) -> list[float]:
+    return [round(float(x), 9) + 0.0 for x in v]
 
 
 def stamp(now: datetime | None = None) -> str:
     return (now or datetime.now(UTC)).strftime("%Y%m%dT%H%M%SZ")
 
 
-def _indent(s: str) -> int:
-    return len(s) - len(s.lstrip())
-
-
-def _content(s: str) -> bool:
-    return bool(s.strip()) and not s.lstrip().startswith("#")
-
-
-def _arm_block(lines: list[str], arm: str) -> tuple[int, int]:
-    """Line range [start, end) of the fields under `arms: <arm>:` (block-style YAML)."""
-    top = [k for k, s in enumerate(lines) if _content(s) and _indent(s) == 0]
-    i_arms = next((k for k in top if re.match(r"^arms:\s*(#.*)?$", lines[k])), None)
-    if i_arms is None:
-        raise CellWriteError("no top-level 'arms:' block")
-    end = next((k for k in top if k > i_arms), len(lines))
-    for k in range(i_arms + 1, end):
-        m = re.match(rf"^(\s+){arm}:\s*(#.*)?$", lines[k])
-        if m:
-            ind, start = len(m.group(1)), k + 1
-            stop = next(
-                (j for j in range(start, end) if _content(lines[j]) and _indent(lines[j]) <= ind),
-                end,
-            )
-            return start, stop
-    raise CellWriteError(f"no 'arms: {arm}:' block")
-
-
 def set_base_text(text: str, arm: str, pos, quat_wxyz, note: str) -> str:
     """The cell config text with arms.<arm>.base_pos / base_quat replaced."""
-    lines = text.splitlines()
-    a, b = _arm_block(lines, arm)
-    done = set()
-    for i in range(a, b):
-        m = re.match(r"^(\s+)(base_pos|base_quat):", lines[i])
-        if m:
-            v = pos if m.group(2) == "base_pos" else quat_wxyz
-            lines[i] = f"{m.group(1)}{m.group(2)}: {_fmt(v)}   # {note}"
-            done.add(m.group(2))
-    if done != {"base_pos", "base_quat"}:
+    doc = _load(text)
+    block = doc.get("arms", {}).get(arm) if isinstance(doc.get("arms"), dict) else None
+    if not isinstance(block, CommentedMap):
+        raise CellWriteError(f"no 'arms: {arm}:' block")
+    if not {"base_pos", "base_quat"} <= set(block):
         raise CellWriteError(f"'arms: {arm}:' has no base_pos/base_quat lines to replace")
-    return "\n".join(lines) + "\n"
+    for key, v in (("base_pos", pos), ("base_quat", quat_wxyz)):
+        block[key] = _flow(_numbers(v))
+        block.yaml_add_eol_comment(f"# {note}", key)
+    return _dump(doc)
 
 
-def set_section_text(text: str, key: str, body: list[str], comment: str) -> str:
-    """The text with the top-level section `key:` replaced by body lines (or appended)."""
-    lines = text.splitlines()
-    new = [f"{key}:   # {comment}", *body]
-    try:
-        i = next(k for k, s in enumerate(lines) if re.match(rf"^{key}:", s))
-    except StopIteration:
-        return "\n".join([*lines, *new]) + "\n"
-    j = i + 1
-    while j < len(lines) and (not lines[j].strip() or lines[j][0] in " #"):
-        j += 1
-    while j > i + 1 and not lines[j - 1].strip():
-        j -= 1  # keep the blank lines before the next section
-    return "\n".join([*lines[:i], *new, *lines[j:]]) + "\n"
+def set_section_text(text: str, key: str, value: dict, comment: str) -> str:
+    """The text with the top-level section `key:` set to value (a mapping of one-line
+    entries), replaced in place or appended."""
+    doc = _load(text)
+    section = CommentedMap()
+    for k, v in value.items():
+        section[k] = _flow(v) if isinstance(v, (dict, list)) else v
+    doc[key] = section
+    doc.yaml_add_eol_comment(f"# {comment}", key)
+    return _dump(doc)
 
 
 def replace_cell(path: Path, text: str, check, now: datetime | None = None) -> Path:
@@ -135,11 +140,8 @@ def write_base(
 
 def write_servo(path: Path, joints: dict, note: str, now: datetime | None = None) -> Path:
     """Set the `servo:` section (joint name -> twin.servo.JointResponse); returns the backup."""
-    body = []
-    for name, r in joints.items():
-        fields = ", ".join(f"{k}: {v}" for k, v in r.as_dict().items())
-        body.append(f"  {name}: {{{fields}}}")
-    text = set_section_text(Path(path).read_text(), "servo", body, note)
+    section = {name: dict(r.as_dict()) for name, r in joints.items()}
+    text = set_section_text(Path(path).read_text(), "servo", section, note)
 
     def check(cell: CellConfig) -> None:
         for name, r in joints.items():
