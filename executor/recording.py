@@ -37,6 +37,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from link.protocol import PERIOD_S
 from twin.cell import ARMS
 from twin.poses import mat_to_quat, quat_to_mat, xyzw
 
@@ -357,7 +358,7 @@ class Recorder:
         """One row, copied into the current block (no Rerun call, no allocation)."""
         L = st.link
         row = self._ring[self._slot, self._n]
-        row[0] = st.k * 0.002
+        row[0] = st.k * PERIOD_S
         for j, a in enumerate(ARMS):
             qc, qm, e, w = _cols(j)
             s = L.arms[a].state if a in L.arms else None
@@ -413,12 +414,12 @@ class Recorder:
 
     def event(self, st, text: str) -> None:
         self._hand_over()
-        self._send(("event", st.k * 0.002, text, None))
+        self._send(("event", st.k * PERIOD_S, text, None))
 
     def end(self, st, res) -> None:
         self._hand_over()
         level = rr.TextLogLevel.INFO if res.ok else rr.TextLogLevel.ERROR
-        self._send(("event", st.k * 0.002, f"end: {res.reason}", level))
+        self._send(("event", st.k * PERIOD_S, f"end: {res.reason}", level))
 
     def close(self) -> None:
         """Hand over the rest, wait for the writer to finalise the file (idempotent)."""

@@ -14,7 +14,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from link.resources import TASK_DIR
+from link.resources import CELL_XML, TASK_DIR
 from twin.poses import axis_angle_to_quat, quat_mul, quat_to_mat
 from twin.taskspec import Geom, add_geom, task_spec, task_text
 
@@ -83,10 +83,9 @@ def _settle(task: mujoco.MjSpec, seconds: float = 2.0) -> tuple[np.ndarray, np.n
     """Drop the object onto the table (and fixtures) and return its resting pose."""
     spec = task.copy()
     spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.1])
-    spec.option.timestep = 0.002
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-    spec.option.impratio = 100
+    cell = mujoco.MjSpec.from_file(str(CELL_XML))  # the twin's physics (one step: PERIOD_S)
+    for f in ("timestep", "integrator", "cone", "impratio"):
+        setattr(spec.option, f, getattr(cell.option, f))
     m = spec.compile()
     d = mujoco.MjData(m)
     mujoco.mj_step(m, d, int(seconds / m.opt.timestep))

@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from link.protocol import PERIOD_S
 from link.resources import MJCF_DIR
 from twin.scene import build_scene
 from twin.task import BUILTIN_TASKS
@@ -58,7 +59,8 @@ def test_cell_with_task_compiles_and_steps(task):
         warnings.simplefilter("error")
         scene = build_scene(task)
     m = scene.model
-    assert m.opt.timestep == 0.002 and m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    # one physics step of the twin is one servo period (cell.xml's timestep)
+    assert m.opt.timestep == PERIOD_S and m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
     assert m.nu == 2 * 13  # per arm: 6 position servos, 6 velocity feed-forwards, 1 gripper
     d = _step_with_noise(m)
     _assert_clean(m, d)
