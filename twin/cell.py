@@ -37,6 +37,23 @@ class CellConfigError(ValueError):
 
 
 @dataclass(frozen=True)
+class CellDefaults:
+    """The optional fields of the cell config and their values when absent (the one place)."""
+
+    flange_grasp_pos: tuple = (0.0, 0.0, 0.0)  #: gripper.flange_grasp_pos [m]
+    flange_grasp_quat: tuple = (1.0, 0.0, 0.0, 0.0)  #: gripper.flange_grasp_quat wxyz
+    handover_c_min: float = 0.5  #: handover.c_min
+    speed_scale: float = 0.5  #: planning.speed_scale
+    accel_limits: tuple = (2.5,) * 6  #: planning.accel_limits [rad/s^2]
+    cartesian_speed: float = 0.1  #: planning.cartesian_speed [m/s]
+    jerk_limits: tuple = (25.0,) * 6  #: planning.jerk_limits [rad/s^3]
+    velocity_margin: float = 0.05  #: planning.velocity_margin
+
+
+DEFAULTS = CellDefaults()
+
+
+@dataclass(frozen=True)
 class ArmConfig:
     name: str
     base_pos: np.ndarray  #: (3,) [m] world position of the DH base frame
@@ -70,10 +87,10 @@ class CellConfig:
     #: joint name -> twin.servo_section.JointResponse (the `servo:` section; {}: follow directly)
     servo: dict = field(default_factory=dict)
     #: (6,) [rad/s^3] per-joint jerk bound of planned motions (planning.jerk_limits)
-    jerk_limits: np.ndarray = field(default_factory=lambda: np.full(6, 25.0))
+    jerk_limits: np.ndarray = field(default_factory=lambda: np.array(DEFAULTS.jerk_limits))
     #: fraction of the published velocity limits kept free against rounding and tracking
     #: (planning.velocity_margin): the planner's full speed is (1 - margin) x published
-    velocity_margin: float = 0.05
+    velocity_margin: float = DEFAULTS.velocity_margin
 
     def T_world_base(self, arm: str) -> np.ndarray:
         return self.arms[arm].T_world_base
@@ -174,8 +191,18 @@ def load_cell(path: str | Path | None = None) -> CellConfig:
         table_thickness=float(_get(table, "thickness", path, "table.")),
         gripper_model=model,
         T_flange_grasp=pose_to_T(
-            _vec(grip.get("flange_grasp_pos", [0, 0, 0]), 3, path, "gripper.flange_grasp_pos"),
-            _vec(grip.get("flange_grasp_quat", [1, 0, 0, 0]), 4, path, "gripper.flange_grasp_quat"),
+            _vec(
+                grip.get("flange_grasp_pos", DEFAULTS.flange_grasp_pos),
+                3,
+                path,
+                "gripper.flange_grasp_pos",
+            ),
+            _vec(
+                grip.get("flange_grasp_quat", DEFAULTS.flange_grasp_quat),
+                4,
+                path,
+                "gripper.flange_grasp_quat",
+            ),
         ),
         holding_arm=holding,
         receiving_arm=receiving,
@@ -184,16 +211,18 @@ def load_cell(path: str | Path | None = None) -> CellConfig:
             _get(ho, "half_size", path, "handover."), 3, path, "handover.half_size"
         ),
         handover_direction=d / np.linalg.norm(d),
-        handover_c_min=float(ho.get("c_min", 0.5)),
-        speed_scale=float(plan.get("speed_scale", 0.5)),
-        accel_limits=_vec(plan.get("accel_limits", [2.5] * 6), 6, path, "planning.accel_limits"),
-        cartesian_speed=float(plan.get("cartesian_speed", 0.1)),
+        handover_c_min=float(ho.get("c_min", DEFAULTS.handover_c_min)),
+        speed_scale=float(plan.get("speed_scale", DEFAULTS.speed_scale)),
+        accel_limits=_vec(
+            plan.get("accel_limits", DEFAULTS.accel_limits), 6, path, "planning.accel_limits"
+        ),
+        cartesian_speed=float(plan.get("cartesian_speed", DEFAULTS.cartesian_speed)),
         raw=raw,
         servo=_servo(raw, path),
         jerk_limits=_positive(
-            _vec(plan.get("jerk_limits", [25.0] * 6), 6, path, "planning.jerk_limits"),
+            _vec(plan.get("jerk_limits", DEFAULTS.jerk_limits), 6, path, "planning.jerk_limits"),
             path,
             "planning.jerk_limits",
         ),
-        velocity_margin=_margin(plan.get("velocity_margin", 0.05), path),
+        velocity_margin=_margin(plan.get("velocity_margin", DEFAULTS.velocity_margin), path),
     )
