@@ -11,7 +11,7 @@ Rules (the package on the left never imports those on the right):
 - a robot bridge (executor/bridges, executor/bridge): twin, planner, calibration and the
   rest of executor (it builds on link and its own drivers only);
 - calibration: nothing above it imports it (it may use twin, planner, executor and link);
-- every shipped package: no module of tests/ or benchmarks/, and no `sys.path` edits;
+- every shipped package: no module of tests/ or benchmarks/, and no edits of the import path;
 - Rerun: imported only by planner/recording.py, executor/recording.py and
   planner/__main__.py (which opens the stream for `select --rrd`).
 """
@@ -61,8 +61,8 @@ def project_modules() -> dict[str, Path]:
 
 @cache
 def names_only_tests_answer() -> frozenset[str]:
-    """Top-level names that only a module of tests/ would answer to (files that tests put on
-    sys.path: tests/mocks/fake_rtde.py is importable as `fake_rtde` there)."""
+    """Top-level names that only a module of tests/ would answer to (a test helper imported by
+    its bare name, as tests/mocks/fake_rtde.py once was as `fake_rtde`)."""
     return frozenset(
         f.stem for f in (REPO / "tests").rglob("*.py") if f.stem not in ("__init__", "conftest")
     )
@@ -178,7 +178,7 @@ def test_shipped_code_never_imports_tests_or_benchmarks():
                 and isinstance(node.value, ast.Name)
                 and node.value.id == "sys"
             ):
-                bad.append(f"{f.relative_to(REPO)}:{node.lineno} uses sys.path")
+                bad.append(f"{f.relative_to(REPO)}:{node.lineno} edits the import path")
     bad = sorted(set(bad))
     assert not bad, "shipped code depends on tests/ or benchmarks/:\n" + "\n".join(bad)
 
