@@ -8,7 +8,7 @@ Rules (the package on the left never imports those on the right):
 - twin: planner, executor, calibration;
 - planner: executor, calibration;
 - executor: calibration;
-- a robot bridge (executor/bridges, executor/bridge): twin, planner, calibration and the
+- a robot bridge (executor/bridges): twin, planner, calibration and the
   rest of executor (it builds on link and its own drivers only);
 - calibration: nothing above it imports it (it may use twin, planner, executor and link);
 - every shipped package: no module of tests/ or benchmarks/, and no edits of the import path;
@@ -37,7 +37,7 @@ RULES = [
     ("planner", ("executor", "calibration"), "the planner never imports the executor"),
     ("executor", ("calibration",), "calibration is on top: nothing imports it"),
 ]
-BRIDGES = ("executor.bridges", "executor.bridge")  #: real-robot bridge packages
+BRIDGES = ("executor.bridges",)  #: the real-robot bridge package
 #: the only modules that import rerun
 RERUN_MODULES = {"planner.recording", "executor.recording", "planner.__main__"}
 
