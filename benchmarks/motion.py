@@ -24,6 +24,7 @@ import numpy as np
 from benchmarks import REPO
 from link.resources import SUITE_DIR
 from planner.api import PlanConfig
+from planner.handoff import ChosenTuple
 from planner.motion import MotionError, build_plan
 from planner.motion.timing import jerk_ratio, optimal_duration
 from planner.motion.verify import verify_plan
@@ -169,35 +170,22 @@ def summarise(name: str, runs: list[dict], tier: str | None = None) -> dict:
     return row
 
 
-def _tuple_record(kp, q_key, roles) -> dict:
-    """A tuple as plain lists (key poses, the filter's key configurations, the roles): a
-    failed one is kept in the results so that `--replay` plans it again."""
-    return {
-        "key_poses": {k: np.asarray(v).tolist() for k, v in kp.as_dict().items()},
-        "q_key": {k: np.asarray(v).tolist() for k, v in (q_key or {}).items()},
-        "roles": list(roles) if roles else None,
-    }
-
-
 def replay(path: str, log) -> int:
     """Plan the failed tuples stored in a motion-bench results file again (the selection
-    is not re-run: it is not deterministic under load); prints each outcome."""
+    is not re-run); prints each outcome."""
     import json
 
     from planner.api import Planner
-    from planner.motion import KeyPoses
 
     runs = [r for r in json.loads(Path(path).read_text())["runs"] if r.get("tuple")]
     planners = {}
     for r in runs:
-        t = r["tuple"]
+        chosen = ChosenTuple.from_dict(r["tuple"])
         pl = planners.get(r["task"]) or planners.setdefault(r["task"], Planner(r["task"]))
-        kp = KeyPoses(**{k: np.array(v) for k, v in t["key_poses"].items()})
-        q_key = {k: np.array(v) for k, v in t["q_key"].items()}
         t0 = time.perf_counter()
         try:
-            res = pl.sequence.plan(kp, q_key, roles=tuple(t["roles"]) if t["roles"] else None)
-            v = verify_plan(build_plan(pl.scene, kp, res), pl.scene)
+            res = pl.plan_tuple(chosen)
+            v = verify_plan(build_plan(pl.scene, chosen, res), pl.scene)
             log(f"[replay] {r['task']} seed {r['seed']} tuple {r['rank']}: planned in "
                 f"{time.perf_counter() - t0:.2f} s, verified {'ok' if v.ok else 'NO'} "
                 f"(was: {r['note']})")  # fmt: skip
@@ -207,31 +195,30 @@ def replay(path: str, log) -> int:
 
 
 def run_task(task: str, seeds: int, tuples: int, log) -> list[dict]:
-    from planner.api import Planner, _tuple_roles
+    from planner.api import Planner
 
     pl = Planner(task)
     sp = pl.sequence
     out = []
     for seed in range(seeds):
         cfg = PlanConfig(seed=seed, trace=False)
-        sel, ranked, att, _ = pl.select(cfg, seed)
-        if not ranked:
-            log(f"[motion-bench] {task} seed {seed}: no approved tuple ({att.reason})")
+        sel, _ = pl.select(cfg, seed)
+        if not sel.tuples:
+            log(f"[motion-bench] {task} seed {seed}: no approved tuple ({sel.reason})")
             continue
-        for rank, (kp, q_key) in enumerate(ranked[:tuples]):
+        for rank, chosen in enumerate(sel.tuples[:tuples]):
             t0 = time.perf_counter()
             try:
-                res = sp.plan(kp, q_key, roles=_tuple_roles(sel, rank))
+                res = pl.plan_tuple(chosen)
             except MotionError as e:
                 dt = time.perf_counter() - t0
                 out.append({"task": task, "seed": seed, "rank": rank, "planned": False,
-                            "note": str(e), "motion_time_s": dt,
-                            "tuple": _tuple_record(kp, q_key, _tuple_roles(sel, rank)),
+                            "note": str(e), "motion_time_s": dt, "tuple": chosen.to_dict(),
                             "blocked": dict(sp.blocked)})  # fmt: skip
                 log(f"[motion-bench] {task} seed {seed} tuple {rank}: FAILED {e}")
                 continue
             dt = time.perf_counter() - t0
-            plan = build_plan(pl.scene, kp, res, seed=seed)
+            plan = build_plan(pl.scene, chosen, res, seed=seed)
             v = verify_plan(plan, pl.scene)
             m = plan.metrics
             bound = travel_bound(plan)
@@ -264,6 +251,7 @@ def run_task(task: str, seeds: int, tuples: int, log) -> list[dict]:
                 "planners": res.planners,
                 "blocked": res.blocked,
                 "exact_checks": res.checks.get("exact", 0),
+                "fallbacks": res.fallbacks,
             }
             out.append(r)
             log(

@@ -80,17 +80,15 @@ def run_one(planner: Planner, twin: Twin, config: str, seed: int, pairs: int | N
     row.update(succ_pct=0.0, exec_pct=0.0, cf=0, planned=False, feasible=False, note="")
     row.update(traj_bound_rad=NAN, traj_bound_ratio=NAN)
     cfg = replace(parse_config(config), seed=seed)
-    if pairs is not None and cfg.mode != "reorientbot":
+    if pairs is not None:  # N tuples (the baseline draws its own fixed number)
         cfg = replace(cfg, pairs=pairs)
     res = planner.run(cfg)
     sel = res.selection
     row["feasible"] = res.feasible
-    row["cf"] = int(getattr(sel, "cf", 0))
-    row["plan_time_s"] = sel.time_s if cfg.mode == "reorientbot" else sel.timings["total_s"]
+    row["cf"] = int(sel.cf)
+    row["plan_time_s"] = sel.timings["total_s"]
     if not res.feasible:
-        row["note"] = (
-            "no collision-free combination" if cfg.mode == "reorientbot" else "no feasible tuple"
-        )
+        row["note"] = sel.reason
         return row
     if not res.ok:
         row["note"] = f"motion: {res.attempts[-1].reason}"

@@ -21,8 +21,8 @@ import numpy as np
 import torch
 
 from link.resources import SUITE_DIR
-from planner.selection import MODES, SCENE, SamplerConfig, Selector
-from planner.selection.baseline import ReorientBotBaseline
+from planner.api import PlanConfig, Planner
+from planner.selection import MODES, SCENE
 from twin.files import machine, write_results
 from twin.task import BUILTIN_TASKS
 
@@ -122,12 +122,14 @@ def main(argv=None) -> int:
                 modes_seen.append(r["mode"])
         args.merged_from = old["command"]
     for task, tier, seeds, modes in jobs:
-        sel = Selector(task)
-        sel.select(SamplerConfig(pairs=8, k=1, mcmc=1))  # warm-up (lazy inits, caches)
-        name = sel.ctx.scene.task.name
+        planner = Planner(task)
+        warm = PlanConfig(mode="full", pairs=8, k=1, mcmc=1, trace=False, threads=None)
+        planner.select(warm, 0)  # warm-up (lazy inits, caches)
+        name = planner.task.name
         for seed in range(seeds):
             for mode in modes:
-                s = sel.select(SamplerConfig(mode=mode, pairs=args.pairs, seed=seed))
+                cfg = PlanConfig(mode=mode, pairs=args.pairs, trace=False, threads=None)
+                s, _ = planner.select(cfg, seed)
                 row = {
                     "task": name,
                     "tier": tier,
@@ -141,7 +143,7 @@ def main(argv=None) -> int:
                     "cf": s.cf,
                     "n": s.n,
                     "feasible": bool(s.feasible),
-                    "roles": s.roles,
+                    "roles": list(s.best.roles) if s.best else [],
                     "note": s.reason,
                 }
                 runs.append(row)
@@ -154,28 +156,28 @@ def main(argv=None) -> int:
                     flush=True,
                 )
             if tier == "builtin" and not args.no_baseline and seed < 2:
-                base = ReorientBotBaseline(sel.ctx, sel.prior, disc=sel.disc)
-                b = base.run(seed=seed)
+                cfg = PlanConfig(mode="reorientbot", trace=False, threads=None)
+                b, _ = planner.select(cfg, seed)
                 runs.append(
                     {
                         "task": name,
                         "tier": tier,
                         "mode": "reorientbot",
                         "seed": seed,
-                        "time_s": b.time_s,
-                        "smooth_chosen": b.score,
+                        "time_s": b.timings["total_s"],
+                        "smooth_chosen": b.extra["score"],
                         "smooth_mean": float("nan"),
                         "cf": b.cf,
-                        "n": b.checked,
-                        "feasible": b.key_poses is not None,
-                        "ik_feasible": b.ik_feasible,
+                        "n": b.n,
+                        "feasible": bool(b.feasible),
+                        "ik_feasible": b.extra["ik_feasible"],
                     }
                 )
                 if "reorientbot" not in modes_seen:
                     modes_seen.append("reorientbot")
                 print(
-                    f"[select-bench] {name} seed {seed} reorientbot {b.time_s:.2f} s score "
-                    f"{b.score:.2f} CF {b.cf}/{b.checked} checked",
+                    f"[select-bench] {name} seed {seed} reorientbot {b.timings['total_s']:.2f} s "
+                    f"score {b.extra['score']:.2f} CF {b.cf}/{b.n} checked",
                     flush=True,
                 )
         _write(args, runs, modes_seen)  # after every task: a long run keeps what it has

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from link.protocol import PERIOD_S
 from twin.files import atomic_write
 
 PLAN_VERSION = 2
@@ -28,7 +29,7 @@ MOTION_KINDS = ("move", "approach", "retreat", "lift")
 GRIPPER_KINDS = ("grip", "release")
 KINDS = MOTION_KINDS + GRIPPER_KINDS
 ARMS = ("left", "right")
-SAMPLE_DT = 0.002  #: [s] trajectory sampling period (500 Hz)
+SAMPLE_DT = PERIOD_S  #: [s] trajectory sampling period: the protocol's 2 ms (500 Hz)
 #: what a gripper phase is for: "open" (before a grasp), "pick" / "regrasp" (grips),
 #: "handover" / "place" (releases); metrics and the executor find the phases by these
 STAGES = ("open", "pick", "regrasp", "handover", "place")

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from link.protocol import PERIOD_S
 from twin.gripper import GRIPPER_XML
 
 from .objects import GraspObject
@@ -68,7 +69,7 @@ class GraspScene:
 def build_scene(obj: GraspObject, friction: float = 1.0) -> GraspScene:
     """Compile the check scene for one object (density from its mass and part volumes)."""
     s = mujoco.MjSpec()
-    s.option.timestep = 0.002
+    s.option.timestep = PERIOD_S  # the cell's physics step
     s.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     s.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     s.option.impratio = 100

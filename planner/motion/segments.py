@@ -30,7 +30,7 @@ from planner.motion.keyconfig import IKRefiner, KeyConfigError, nearest_turn, so
 from planner.motion.paths import PathError, plan_path
 from planner.motion.precheck import SpherePrecheck
 from planner.motion.timing import TimingError, Trajectory, dedupe, time_jerk, time_stops
-from planner.plan import Phase
+from planner.plan import SAMPLE_DT, Phase
 from twin.cell import ARMS, UR12E_VMAX
 from twin.gripper import gripper_geometry
 from twin.scene import Scene
@@ -194,7 +194,7 @@ class Segments:
 
     def _add_motion(self, kind: str, name: str, trajs: dict[str, Trajectory]):
         n = max(len(tr.t) for tr in trajs.values())
-        t = np.arange(n) * 0.002
+        t = np.arange(n) * SAMPLE_DT
         t[-1] = max(tr.duration for tr in trajs.values())
         ph = Phase(name=name, kind=kind, arms=tuple(trajs), t=t)
         for a, tr in trajs.items():
