@@ -60,7 +60,7 @@ def save(net: SubnetMLP, path: Path, meta: dict) -> None:
     atomic_save_torch(path, {"config": net.cfg.to_dict(), "state_dict": state, "meta": meta})
 
 
-def main(argv=None) -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--minutes", type=float, default=27.0, help="wall budget incl. data [min]")
     ap.add_argument(
@@ -79,8 +79,52 @@ def main(argv=None) -> int:
     ap.add_argument("--sub-width", type=int, default=128)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", type=Path, default=DEFAULT_CHECKPOINT)
-    args = ap.parse_args(argv)
+    return ap
 
+
+def _step(args, net, opt, rng, reach, unreach, n_r, n_u, frac):
+    """One optimiser step at progress frac (cosine learning rate) -> (lr, loss terms)."""
+    lr = args.lr * (0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * min(frac, 1.0))))
+    for g in opt.param_groups:
+        g["lr"] = lr
+    if args.refresh:
+        reach.replace(
+            rng.integers(0, len(reach.T), args.refresh), fresh_reachable(rng, args.refresh)
+        )
+    T, q_cur, theta, T_t, ok, rch = make_batch(rng, reach, n_r, unreach, n_u)
+    cs, vl, rl = net(pose9d(T), q_cur)
+    terms = subnet_loss(cs, vl, rl, theta, T_t, ok, rch, angle=args.angle_loss)
+    opt.zero_grad(set_to_none=True)
+    terms.total.backward()
+    torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
+    opt.step()
+    return lr, terms
+
+
+def _final_meta(args, net, step, n_params, wall, m) -> dict:
+    return {
+        "seed": args.seed,
+        "steps": step,
+        "batch": args.batch,
+        "unreach_frac": args.unreach_frac,
+        "unreach_pool": args.unreach_pool,
+        "reach_pool": args.reach_pool,
+        "refresh": args.refresh,
+        "n_params": n_params,
+        "wall_s": wall,
+        "threads": args.threads,
+        "lr": args.lr,
+        "angle_loss": args.angle_loss,
+        "config": net.cfg.to_dict(),
+        "command": " ".join(["python -m planner.kinematics.train"] + sys.argv[1:]),
+        "machine": machine(f"torch threads {torch.get_num_threads()}"),
+        "eval_1000_reachable": m,
+        "torch": str(torch.__version__),
+    }
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
@@ -105,25 +149,11 @@ def main(argv=None) -> int:
     eval_rng = np.random.default_rng(12345)
     T_eval = data.reachable_poses(eval_rng, 1000)
     q_eval = data.random_joints(eval_rng, 1000)
-    meta = {}
     while True:
         frac = step / args.steps if args.steps else (time.time() - t0) / budget
         if frac >= 1.0:
             break
-        lr = args.lr * (0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * min(frac, 1.0))))
-        for g in opt.param_groups:
-            g["lr"] = lr
-        if args.refresh:
-            reach.replace(
-                rng.integers(0, len(reach.T), args.refresh), fresh_reachable(rng, args.refresh)
-            )
-        T, q_cur, theta, T_t, ok, rch = make_batch(rng, reach, n_r, unreach, n_u)
-        cs, vl, rl = net(pose9d(T), q_cur)
-        terms = subnet_loss(cs, vl, rl, theta, T_t, ok, rch, angle=args.angle_loss)
-        opt.zero_grad(set_to_none=True)
-        terms.total.backward()
-        torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
-        opt.step()
+        lr, terms = _step(args, net, opt, rng, reach, unreach, n_r, n_u, frac)
         step += 1
         now = time.time()
         if now - last_print > 30:
@@ -143,26 +173,7 @@ def main(argv=None) -> int:
             print(f"[train-ik] checkpoint at step {step}: {m}", flush=True)
     wall = time.time() - t0
     m = oracle_metrics(SubnetIK(net), T_eval, q_eval)
-    meta = {
-        "seed": args.seed,
-        "steps": step,
-        "batch": args.batch,
-        "unreach_frac": args.unreach_frac,
-        "unreach_pool": args.unreach_pool,
-        "reach_pool": args.reach_pool,
-        "refresh": args.refresh,
-        "n_params": n_params,
-        "wall_s": wall,
-        "threads": args.threads,
-        "lr": args.lr,
-        "angle_loss": args.angle_loss,
-        "config": net.cfg.to_dict(),
-        "command": " ".join(["python -m planner.kinematics.train"] + sys.argv[1:]),
-        "machine": machine(f"torch threads {torch.get_num_threads()}"),
-        "eval_1000_reachable": m,
-        "torch": str(torch.__version__),
-    }
-    save(net, args.out, meta)
+    save(net, args.out, _final_meta(args, net, step, n_params, wall, m))
     size = args.out.stat().st_size / 1e6
     print(
         f"[train-ik] done: {step} steps in {wall:.0f} s, {n_params} params, {size:.2f} MB "

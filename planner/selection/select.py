@@ -95,6 +95,20 @@ class Selector:
                                       G_pk=G_pk, G_pl=G_pl)]  # fmt: skip
         return sel
 
+    def _grasp_gate(self, out, fr, cfg: SamplerConfig) -> None:
+        """Grasp quality of the filter's survivors, geometrically (the labels of the grasp
+        data): fatal reasons and pad tilt remove a survivor (counted as pk_ / pl_grasp)."""
+        for key, G_ in (("pk", out.G_pk), ("pl", out.G_pl)):
+            idx = np.flatnonzero(fr.feasible)
+            if len(idx):
+                lab = self.labeler.label(G_.numpy().astype(float)[idx])
+                tilt = np.degrees(np.arccos(np.clip(lab.cos_cone, -1.0, 1.0)))
+                ok = ~np.isin(lab.reason, self.fatal) & (tilt <= cfg.max_pad_tilt_deg)
+                fr.feasible[idx[~ok]] = False
+                fr.lost[f"{key}_grasp"] = int((~ok).sum())
+            else:
+                fr.lost[f"{key}_grasp"] = 0
+
     def _method(self, cfg: SamplerConfig, log=None) -> Selection:
         """Algorithm 1 in one of the method's modes, the exact filter, the ranking."""
         t0 = time.perf_counter()
@@ -128,17 +142,7 @@ class Selector:
             mean_terms={k: float(v.mean()) for k, v in terms.items()}
             | {"conf": float(conf.mean())},
         )
-        # grasp quality of the survivors, geometrically (the labels of the grasp data)
-        for key, G_ in (("pk", out.G_pk), ("pl", out.G_pl)):
-            idx = np.flatnonzero(fr.feasible)
-            if len(idx):
-                lab = self.labeler.label(G_.numpy().astype(float)[idx])
-                tilt = np.degrees(np.arccos(np.clip(lab.cos_cone, -1.0, 1.0)))
-                ok = ~np.isin(lab.reason, self.fatal) & (tilt <= cfg.max_pad_tilt_deg)
-                fr.feasible[idx[~ok]] = False
-                fr.lost[f"{key}_grasp"] = int((~ok).sum())
-            else:
-                fr.lost[f"{key}_grasp"] = 0
+        self._grasp_gate(out, fr, cfg)
         sel.lost.update(pk_grasp=fr.lost["pk_grasp"], pl_grasp=fr.lost["pl_grasp"])
         confident = (conf_pk >= cfg.min_confidence) & (conf_pl >= cfg.min_confidence)
         sel.lost["low_confidence"] = int((fr.feasible & ~confident).sum())
