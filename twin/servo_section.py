@@ -53,7 +53,8 @@ def _expm(M: np.ndarray) -> np.ndarray:
 def parse_servo_section(raw, joint_names) -> dict[str, JointResponse]:
     """The `servo:` section (a mapping joint name -> response) -> {joint: JointResponse}.
 
-    Raises ValueError with the field at fault; an absent or null section gives {}.
+    Raises ValueError with the field at fault (an unknown one too); an absent or null
+    section gives {}.
     """
     if raw is None:
         return {}
@@ -70,6 +71,11 @@ def parse_servo_section(raw, joint_names) -> dict[str, JointResponse]:
         if model not in SERVO_MODELS:
             raise ValueError(f"'{where}.model' must be one of {SERVO_MODELS}, got {model!r}")
         keys = ("delay_s", "wn", "zeta") if model == "second_order" else ("delay_s", "tau")
+        for k in r:
+            if k not in ("model", *keys):
+                raise ValueError(
+                    f"unknown field '{where}.{k}' (valid for {model}: model, {', '.join(keys)})"
+                )
         vals = {}
         for k in keys:
             v = r.get(k)
