@@ -132,11 +132,14 @@ class ArmCore:
         hold_on_violation: bool = True,
         end_grace_s: float = END_GRACE_S,
         applied_log: int = 0,
+        audit=None,
     ):
         """setpoint_timeout: [s] without setpoints after which a tracking arm holds.
         on_setpoint: called (no arguments) from the message thread when a setpoint was queued.
         max_backlog: realtime policy, see `take_realtime`. applied_log: keep the last this
-        many applied setpoints in `applied` (0: none)."""
+        many applied setpoints in `applied` (0: none). audit: called (kind, peer, why) for
+        every dropped message ("foreign", "invalid") and every hold ("hold"; "end" for an
+        END), under the arm's lock: it must not block (link.audit.AuditLog.record)."""
         self.arm, self.backend, self.limits = arm, backend, limits
         self.setpoint_timeout = setpoint_timeout
         self.max_backlog = max_backlog
@@ -179,6 +182,8 @@ class ArmCore:
         self.applied: collections.deque[Applied] = collections.deque(maxlen=applied_log or None)
         self._log_applied = applied_log > 0
         self.last_state: bytes = b""  #: the last encoded state (also sent by `emit`)
+        self._audit = audit
+        self._claimed: int | None = None  # the session the message being handled claims
 
     # --- message handlers (any thread) ------------------------------------------------------
     def _owner(self) -> int | None:
@@ -193,6 +198,9 @@ class ArmCore:
             c.dropped_by_fault[fault.name] += 1
         self.foreign_faults |= int(P.Fault.FOREIGN | fault)
         self.last_foreign = why
+        if self._audit is not None:
+            who = "?" if self._claimed is None else f"session {self._claimed}"
+            self._audit("foreign", who, why)
 
     def _drop_owner(self, err: P.ProtocolError) -> None:
         """An invalid message of the owner: dropped, latched, and (by default) a hold."""
@@ -201,6 +209,8 @@ class ArmCore:
         c.dropped_by_fault[err.fault.name] += 1
         self.faults |= int(err.fault)
         self.last_error = str(err)
+        if self._audit is not None:
+            self._audit("invalid", f"session {self.session_id}", str(err))
         if self.hold_on_violation and self.mode == P.Mode.TRACKING:
             self._hold_why = f"violation ({err})"
             self._hold_locked(P.Fault(0))
@@ -216,6 +226,7 @@ class ArmCore:
 
     def _servo_locked(self, buf: bytes, now: float) -> bool:
         self.counters.received += 1
+        self._claimed = peek_servo_session(buf)
         owner = self._owner()
         try:
             sp = P.decode_servo(buf)
@@ -274,6 +285,7 @@ class ArmCore:
         """One gripper command; True when it was queued."""
         with self._lock:
             owner = self._owner()
+            self._claimed = peek_json_session(buf)
             try:
                 c = P.decode_gripper(buf, self._stroke, self._max_force)
             except P.ProtocolError as e:
@@ -308,6 +320,7 @@ class ArmCore:
     def handle_hold(self, buf: bytes, now: float | None = None) -> bool:
         """An explicit hold command; True when it held the owner's session."""
         with self._lock:
+            self._claimed = peek_json_session(buf)
             try:
                 sid, reason = P.decode_hold(buf)
             except P.ProtocolError as e:
@@ -355,6 +368,9 @@ class ArmCore:
         self._hold_why = ""
         self.hold_reasons.append((self.clock(), why))
         del self.hold_reasons[:-100]
+        if self._audit is not None:
+            kind = "end" if why == "end of session" else "hold"
+            self._audit(kind, f"session {self.session_id}", why)
         self.counters.holds += 1
         self.faults |= int(fault)
         self.mode = P.Mode.HOLD

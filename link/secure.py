@@ -1,18 +1,22 @@
-"""Secure cell network: user/password authentication and the cell's access control list.
+"""Secure cell network: TLS, user/password authentication and the cell's access control list.
 
 A secure config is a small YAML file (docs/deploy.md; examples in deploy/) with a `role`:
 
 - `robot` (the twin server or a bridge; it listens): `users`, the Zenoh dictionary file of
-  `user:password` lines. The robot side applies the cell's ACL (`cell_acl`): the `executor`
-  user may publish servo, gripper and hold commands and declare the executor's token; the
-  `viewer` user may only subscribe and query; everything else is denied.
-- `executor` / `viewer` (they connect): `credentials`, a file with one `user:password` line.
+  `user:password` lines, exactly the users the cell's ACL names (`executor`, optionally
+  `viewer`). The robot side applies the cell's ACL (`cell_acl`): the `executor` user may
+  publish servo, gripper and hold commands and declare the executor's token; the `viewer`
+  user may only subscribe and query; everything else is denied.
+- `executor` / `viewer` (they connect): `credentials`, a file with one `user:password` line
+  whose user is the role's own.
 
-Optional for every role: `tls` (`root_ca_certificate`; for the robot also `certificate` and
-`private_key`) to run the endpoints as `tls/...` instead of `tcp/...`, and `prefix`.
-Credential files must not be readable by group or others (mode 0600): anything else, a
-missing file or field, is a `SecureConfigError` with one line naming the file and field.
-Relative paths are relative to the config file.
+`tls` (optional, but complete when present): the robot needs `certificate` and
+`private_key` (and `root_ca_certificate` with `mutual: true`, to verify the peers'
+certificates); a connecting role needs `root_ca_certificate` (and its own `certificate` and
+`private_key` with `mutual: true`). `python -m link.secure certs DIR` makes a CA and all of
+these. Credentials and private keys must not be readable by group or others (mode 0600):
+anything else, an empty `tls` block, a missing file or field, is a `SecureConfigError` with
+one line naming the file and field. Relative paths are relative to the config file.
 
 `open_secure_session` opens the Zenoh session and fails fast with one line when the other
 side refuses the credentials (Zenoh otherwise retries silently).
@@ -34,13 +38,22 @@ import zenoh
 from link.zenoh_cfg import DEFAULT_LEASE_MS, make_config
 
 ROLES = ("robot", "executor", "viewer")
-#: our tls fields -> Zenoh's transport/link/tls keys (eclipse-zenoh 1.10.2)
+#: our tls fields -> Zenoh's transport/link/tls keys (eclipse-zenoh 1.10.2), per side
 ZENOH_TLS_KEYS = {
-    "root_ca_certificate": "root_ca_certificate",
-    "certificate": "listen_certificate",
-    "private_key": "listen_private_key",
+    "listen": {
+        "root_ca_certificate": "root_ca_certificate",
+        "certificate": "listen_certificate",
+        "private_key": "listen_private_key",
+    },
+    "connect": {
+        "root_ca_certificate": "root_ca_certificate",
+        "certificate": "connect_certificate",
+        "private_key": "connect_private_key",
+    },
 }
+TLS_FILES = ("root_ca_certificate", "certificate", "private_key")
 EXECUTOR_USER, VIEWER_USER = "executor", "viewer"
+ACL_USERS = (EXECUTOR_USER, VIEWER_USER)  #: the users the cell's ACL names
 DEFAULT_PREFIX = "bicell"
 
 
@@ -63,6 +76,28 @@ class SecureConfig:
     password: str = field(default="", repr=False)
     credentials: Path | None = None
     tls: dict = field(default_factory=dict)  #: root_ca_certificate, certificate, private_key
+    mutual: bool = False  #: mutual TLS: both sides present a certificate of the cell's CA
+    usernames: tuple[str, ...] = ()  #: robot: the users in its dictionary
+
+    @property
+    def transport(self) -> str:
+        return "tls" if self.tls else "tcp"
+
+    def describe(self) -> str:
+        """What this config puts in force, one line (the start lines, `check`)."""
+        if self.tls:
+            tls = "tls (mutual, certificates of the cell's CA)" if self.mutual else "tls"
+        else:
+            tls = "tcp (no tls: traffic in clear)"
+        if self.role == "robot":
+            auth = f"user/password ({', '.join(self.usernames)})"
+            acl = f"acl {self.prefix}/** default deny (executor commands, viewer watches)"
+            return f"{tls}, {auth}, {acl}"
+        return f"{tls}, user/password as '{self.user}'"
+
+    def endpoint(self, e: str) -> str:
+        """The endpoint as this config runs it (tcp/ <-> tls/)."""
+        return _with_proto(e, self.transport + "/")
 
     def zenoh_config(
         self,
@@ -72,18 +107,19 @@ class SecureConfig:
         connect_timeout_ms: int | None = None,
     ):
         """The Zenoh config: make_config's defaults plus authentication, ACL and TLS."""
-        proto = "tls/" if self.tls else "tcp/"
-        listen = [_with_proto(e, proto) for e in listen]
-        connect = [_with_proto(e, proto) for e in connect]
+        listen = [self.endpoint(e) for e in listen]
+        connect = [self.endpoint(e) for e in connect]
         cfg = make_config(listen, connect, lease_ms, connect_timeout_ms)
         if self.role == "robot":
             cfg.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(self.users)))
-            cfg.insert_json5("access_control", json.dumps(cell_acl(self.prefix)))
+            cfg.insert_json5("access_control", json.dumps(cell_acl(self.prefix, self.mutual)))
         else:
             cfg.insert_json5("transport/auth/usrpwd/user", json.dumps(self.user))
             cfg.insert_json5("transport/auth/usrpwd/password", json.dumps(self.password))
         if self.tls:
-            tls = {ZENOH_TLS_KEYS[k]: str(v) for k, v in self.tls.items()}
+            keys = ZENOH_TLS_KEYS["listen" if self.role == "robot" else "connect"]
+            tls = {keys[k]: str(v) for k, v in self.tls.items()}
+            tls["enable_mtls"] = self.mutual
             cfg.insert_json5("transport/link/tls", json.dumps(tls))
         return cfg
 
@@ -96,12 +132,13 @@ def _with_proto(endpoint: str, proto: str) -> str:
     return endpoint
 
 
-def cell_acl(prefix: str = DEFAULT_PREFIX) -> dict:
+def cell_acl(prefix: str = DEFAULT_PREFIX, mutual: bool = False) -> dict:
     """The robot side's access control list (checked with eclipse-zenoh 1.10.2).
 
     ingress: messages from a peer into the robot side; egress: what the robot side sends to
     it (its states, replies, its token and its own declarations: without egress
-    `declare_subscriber` an executor would never route its setpoints here)."""
+    `declare_subscriber` an executor would never route its setpoints here). mutual: a
+    subject needs the user's certificate (common name = the user) as well as its password."""
     p = prefix
     watch = [f"{p}/**"]
     commands = [f"{p}/*/servo", f"{p}/*/gripper", f"{p}/*/hold"]
@@ -152,8 +189,10 @@ def cell_acl(prefix: str = DEFAULT_PREFIX) -> dict:
         "default_permission": "deny",
         "rules": rules,
         "subjects": [
-            {"id": "executors", "usernames": [EXECUTOR_USER]},
-            {"id": "viewers", "usernames": [VIEWER_USER]},
+            {"id": "executors", "usernames": [EXECUTOR_USER]}
+            | ({"cert_common_names": [EXECUTOR_USER]} if mutual else {}),
+            {"id": "viewers", "usernames": [VIEWER_USER]}
+            | ({"cert_common_names": [VIEWER_USER]} if mutual else {}),
         ],
         "policies": [
             {
@@ -171,17 +210,21 @@ def cell_acl(prefix: str = DEFAULT_PREFIX) -> dict:
 
 
 # --- loading ---------------------------------------------------------------------------------
-def _private_file(cfg_path: Path, key: str, value) -> Path:
+def _resolve(cfg_path: Path, value) -> Path:
+    p = Path(os.path.expanduser(value))
+    return p if p.is_absolute() else (cfg_path.parent / p)
+
+
+def _private_file(cfg_path: Path, key: str, value, what: str = "the credentials") -> Path:
     if not isinstance(value, str) or not value:
         raise SecureConfigError(f"{cfg_path}: '{key}' must name a file")
-    p = Path(os.path.expanduser(value))
-    p = p if p.is_absolute() else (cfg_path.parent / p)
+    p = _resolve(cfg_path, value)
     if not p.is_file():
         raise SecureConfigError(f"{cfg_path}: {key} file {p} does not exist (docs/deploy.md)")
     mode = stat.S_IMODE(p.stat().st_mode)
     if mode & 0o077:
         raise SecureConfigError(
-            f"{p}: mode {mode:04o} lets group or others read the credentials: chmod 600 {p}"
+            f"{p}: mode {mode:04o} lets group or others read {what}: chmod 600 {p}"
         )
     return p.resolve()
 
@@ -202,6 +245,72 @@ def _user_password(p: Path) -> tuple[str, str]:
     if not user or not password:
         raise SecureConfigError(f"{p}: empty user or password")
     return user, password
+
+
+def read_users(p: Path) -> dict[str, str]:
+    """The robot's dictionary: exactly the users the cell's ACL names, executor among them
+    (a user the ACL does not name would still get a session: refused here)."""
+    users: dict[str, str] = {}
+    for n, ln in enumerate(_lines(p), 1):
+        user, sep, password = ln.partition(":")
+        if not sep or not user or not password:
+            raise SecureConfigError(f"{p}: entry {n} is not 'user:password'")
+        if user not in ACL_USERS:
+            raise SecureConfigError(
+                f"{p}: user {user!r} is not one the cell's ACL names "
+                f"({', '.join(ACL_USERS)}): remove its line"
+            )
+        if user in users:
+            raise SecureConfigError(f"{p}: user {user!r} is listed twice")
+        users[user] = password
+    if EXECUTOR_USER not in users:
+        raise SecureConfigError(f"{p}: no '{EXECUTOR_USER}:password' line")
+    return users
+
+
+def _tls(path: Path, d: dict, role: str) -> tuple[dict, bool]:
+    """The tls block: absent, or complete for the role (an empty block is an error)."""
+    if "tls" not in d:
+        return {}, False
+    tls = d["tls"]
+    if tls is None or tls == {}:
+        raise SecureConfigError(
+            f"{path}: 'tls' is empty: give its files (python -m link.secure certs) or remove it"
+        )
+    if not isinstance(tls, dict):
+        raise SecureConfigError(f"{path}: 'tls' must be a mapping")
+    known = (*TLS_FILES, "mutual")
+    for k in tls:
+        if k not in known:
+            raise SecureConfigError(f"{path}: unknown tls field {k!r} (fields: {sorted(known)})")
+    mutual = tls.get("mutual", False)
+    if not isinstance(mutual, bool):
+        raise SecureConfigError(f"{path}: tls mutual must be true or false, not {mutual!r}")
+    m = " with mutual: true"
+    if role == "robot":
+        need = [("certificate", ""), ("private_key", "")] + mutual * [("root_ca_certificate", m)]
+    else:
+        need = [("root_ca_certificate", "")] + mutual * [("certificate", m), ("private_key", m)]
+    for k, why in need:
+        if tls.get(k) in (None, ""):
+            raise SecureConfigError(f"{path}: tls needs {k} on the {role} side{why}")
+    if ("certificate" in tls) != ("private_key" in tls):
+        raise SecureConfigError(f"{path}: tls certificate and private_key go together")
+    out = {}
+    for k in TLS_FILES:
+        if k not in tls:
+            continue
+        v = tls[k]
+        if not isinstance(v, str) or not v:
+            raise SecureConfigError(f"{path}: tls {k} must name a file")
+        if k == "private_key":
+            out[k] = _private_file(path, f"tls {k}", v, "the private key")
+            continue
+        f = _resolve(path, v)
+        if not f.is_file():
+            raise SecureConfigError(f"{path}: tls {k} file {f} does not exist")
+        out[k] = f.resolve()
+    return out, mutual
 
 
 def load_secure(path: str | Path, role: str | None = None) -> SecureConfig:
@@ -228,36 +337,46 @@ def load_secure(path: str | Path, role: str | None = None) -> SecureConfig:
     prefix = d.get("prefix", DEFAULT_PREFIX)
     if not isinstance(prefix, str) or not prefix or any(c in prefix for c in "*?#$ "):
         raise SecureConfigError(f"{path}: prefix {prefix!r} is not a plain key prefix")
-    tls = d.get("tls") or {}
-    if not isinstance(tls, dict):
-        raise SecureConfigError(f"{path}: 'tls' must be a mapping")
-    tls_keys = {"root_ca_certificate", "certificate", "private_key"}
-    tls_out = {}
-    for k, v in tls.items():
-        if k not in tls_keys:
-            raise SecureConfigError(f"{path}: unknown tls field {k!r} (fields: {sorted(tls_keys)})")
-        f = Path(os.path.expanduser(str(v)))
-        f = f if f.is_absolute() else path.parent / f
-        if not f.is_file():
-            raise SecureConfigError(f"{path}: tls {k} file {f} does not exist")
-        tls_out[k] = f.resolve()
+    tls, mutual = _tls(path, d, r)
     if r == "robot":
-        if tls_out and not {"certificate", "private_key"} <= set(tls_out):
-            raise SecureConfigError(
-                f"{path}: tls on the robot side needs certificate and private_key"
-            )
         users = _private_file(path, "users", d.get("users"))
-        names = {ln.split(":", 1)[0] for ln in _lines(users) if ":" in ln}
-        if EXECUTOR_USER not in names:
-            raise SecureConfigError(f"{users}: no '{EXECUTOR_USER}:password' line")
-        return SecureConfig(r, path, prefix, users=users, tls=tls_out)
-    if tls_out and "root_ca_certificate" not in tls_out:
-        raise SecureConfigError(f"{path}: tls needs root_ca_certificate")
+        names = tuple(read_users(users))
+        return SecureConfig(r, path, prefix, users=users, tls=tls, mutual=mutual, usernames=names)
     cred = _private_file(path, "credentials", d.get("credentials"))
     user, password = _user_password(cred)
+    if user != r:
+        raise SecureConfigError(
+            f"{cred}: user {user!r}, but a {r} config authenticates as {r!r} "
+            f"(the cell's ACL names {', '.join(ACL_USERS)})"
+        )
     return SecureConfig(
-        r, path, prefix, user=user, password=password, credentials=cred, tls=tls_out
+        r, path, prefix, user=user, password=password, credentials=cred, tls=tls, mutual=mutual
     )
+
+
+def check_cell(configs: list[SecureConfig]) -> list[str]:
+    """Cross-checks of a robot config against the executor/viewer configs given with it:
+    each one's user is in the robot's users file with the same password, the prefix and
+    the transport (tls, mutual) agree. Returns one line per problem (none: consistent)."""
+    robots = [c for c in configs if c.role == "robot"]
+    if not robots:
+        return []
+    robot = robots[0]
+    users = read_users(robot.users)
+    out = []
+    for c in configs:
+        if c.role == "robot":
+            continue
+        if c.user not in users:
+            out.append(f"{c.path}: user {c.user!r} is not in {robot.users}")
+        elif users[c.user] != c.password:
+            out.append(f"{c.path}: the password of {c.user!r} differs from {robot.users}")
+        if c.prefix != robot.prefix:
+            out.append(f"{c.path}: prefix {c.prefix}, but {robot.path} says {robot.prefix}")
+        if bool(c.tls) != bool(robot.tls) or c.mutual != robot.mutual:
+            out.append(f"{c.path}: {c.describe().split(',')[0]}, but {robot.path} runs "
+                       f"{robot.describe().split(',')[0]}")  # fmt: skip
+    return out
 
 
 def open_secure_session(
@@ -312,13 +431,147 @@ def make_credentials(folder: str | Path, users=(EXECUTOR_USER, VIEWER_USER)) -> 
     return out
 
 
+#: the files `certs` writes, all mode 0600: the CA, and a certificate and key per side
+CERT_FILES = ("ca.pem", "ca.key", "robot.pem", "robot.key", "executor.pem", "executor.key",
+              "viewer.pem", "viewer.key")  # fmt: skip
+DEFAULT_HOSTS = ("127.0.0.1", "localhost")
+
+
+def _san(hosts):
+    import ipaddress
+
+    from cryptography import x509
+
+    names = []
+    for h in hosts:
+        try:
+            names.append(x509.IPAddress(ipaddress.ip_address(h)))
+        except ValueError:
+            if not h or any(c in h for c in " /:*"):
+                raise SecureConfigError(f"host {h!r} is neither an IP address nor a name") from None
+            names.append(x509.DNSName(h))
+    return x509.SubjectAlternativeName(names)
+
+
+def make_certs(
+    folder: str | Path,
+    robot_hosts=DEFAULT_HOSTS,
+    executor_hosts=DEFAULT_HOSTS,
+    viewer_hosts=DEFAULT_HOSTS,
+    days: int = 3650,
+    now=None,
+) -> dict[str, Path]:
+    """A CA for the cell and, signed by it, a certificate and key for the robot side (TLS
+    server; subjectAltName: robot_hosts, the addresses and names the executor connects to),
+    the executor and the viewers (TLS clients for mutual TLS; CN = the user). ECDSA P-256,
+    PEM, every file mode 0600 in folder (created 0700), each written to a temp name and
+    renamed. now: the certificates' start (default: the current time). Returns name -> path."""
+    import datetime
+
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
+
+    if days < 1:
+        raise SecureConfigError(f"--days {days}: a certificate must be valid for a day at least")
+    sans = {"robot": _san(robot_hosts), "executor": _san(executor_hosts),
+            "viewer": _san(viewer_hosts)}  # fmt: skip
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+    now = now or datetime.datetime.now(datetime.UTC)
+    start, end = now - datetime.timedelta(minutes=5), now + datetime.timedelta(days=days)
+
+    def name(cn):
+        return x509.Name([x509.NameAttribute(NameOID.ORGANIZATION_NAME, "bicell"),
+                          x509.NameAttribute(NameOID.COMMON_NAME, cn)])  # fmt: skip
+
+    def key_pem(k):
+        return k.private_bytes(
+            serialization.Encoding.PEM,
+            serialization.PrivateFormat.PKCS8,
+            serialization.NoEncryption(),
+        ).decode()
+
+    def cert_pem(c):
+        return c.public_bytes(serialization.Encoding.PEM).decode()
+
+    ca_key = ec.generate_private_key(ec.SECP256R1())
+    ca_name = name("bicell cell CA")
+    ku = dict(content_commitment=False, data_encipherment=False, encipher_only=False,
+              decipher_only=False)  # fmt: skip
+    ca = (
+        x509.CertificateBuilder()
+        .subject_name(ca_name)
+        .issuer_name(ca_name)
+        .public_key(ca_key.public_key())
+        .serial_number(x509.random_serial_number())
+        .not_valid_before(start)
+        .not_valid_after(end)
+        .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
+        .add_extension(
+            x509.KeyUsage(
+                digital_signature=True,
+                key_encipherment=False,
+                key_agreement=False,
+                key_cert_sign=True,
+                crl_sign=True,
+                **ku,
+            ),  # fmt: skip
+            critical=True,
+        )
+        .add_extension(x509.SubjectKeyIdentifier.from_public_key(ca_key.public_key()), False)
+        .sign(ca_key, hashes.SHA256())
+    )
+    out = {"ca.pem": folder / "ca.pem", "ca.key": folder / "ca.key"}
+    _write_private(out["ca.key"], key_pem(ca_key))
+    _write_private(out["ca.pem"], cert_pem(ca))
+    for who in ("robot", "executor", "viewer"):
+        k = ec.generate_private_key(ec.SECP256R1())
+        usage = (
+            ExtendedKeyUsageOID.SERVER_AUTH if who == "robot" else ExtendedKeyUsageOID.CLIENT_AUTH
+        )
+        c = (
+            x509.CertificateBuilder()
+            .subject_name(name(who))
+            .issuer_name(ca_name)
+            .public_key(k.public_key())
+            .serial_number(x509.random_serial_number())
+            .not_valid_before(start)
+            .not_valid_after(end)
+            .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+            .add_extension(
+                x509.KeyUsage(
+                    digital_signature=True,
+                    key_encipherment=False,
+                    key_agreement=False,
+                    key_cert_sign=False,
+                    crl_sign=False,
+                    **ku,
+                ),  # fmt: skip
+                critical=True,
+            )
+            .add_extension(x509.ExtendedKeyUsage([usage]), critical=False)
+            .add_extension(sans[who], critical=False)
+            .add_extension(
+                x509.AuthorityKeyIdentifier.from_issuer_public_key(ca_key.public_key()), False
+            )
+            .sign(ca_key, hashes.SHA256())
+        )
+        out[f"{who}.key"] = folder / f"{who}.key"
+        out[f"{who}.pem"] = folder / f"{who}.pem"
+        _write_private(out[f"{who}.key"], key_pem(k))
+        _write_private(out[f"{who}.pem"], cert_pem(c))
+    return out
+
+
 def is_secure_config(path) -> bool:
     """A secure config (YAML) rather than a raw Zenoh JSON5 file."""
     return Path(path).suffix.lower() in (".yaml", ".yml")
 
 
 def main(argv=None) -> int:
-    """python -m link.secure credentials FOLDER | check CONFIG"""
+    """python -m link.secure credentials FOLDER | certs FOLDER | check CONFIG..."""
     import argparse
 
     ap = argparse.ArgumentParser(prog="python -m link.secure", description=__doc__.split("\n")[0])
@@ -326,24 +579,54 @@ def main(argv=None) -> int:
     c = sub.add_parser("credentials", help="create users.txt, executor.txt, viewer.txt (0600)")
     c.add_argument("folder")
     c.add_argument("--force", action="store_true", help="replace existing files")
-    k = sub.add_parser("check", help="load a secure config and say what it is")
-    k.add_argument("config")
+    t = sub.add_parser("certs", help="create a CA and TLS certificates and keys (0600)")
+    t.add_argument("folder")
+    hosts = ", ".join(DEFAULT_HOSTS)
+    for who in ("robot", "executor", "viewer"):
+        t.add_argument(f"--{who}-host", action="append", default=None, metavar="HOST",
+                       help=f"an IP address or name of the {who}'s machine for its "
+                       f"subjectAltName (repeatable; default {hosts})")  # fmt: skip
+    t.add_argument("--days", type=int, default=3650, help="validity (default 3650)")
+    t.add_argument("--force", action="store_true", help="replace existing files")
+    k = sub.add_parser("check", help="load secure configs, say what each puts in force, and "
+                       "cross-check a robot config against the others given")  # fmt: skip
+    k.add_argument("config", nargs="+")
     args = ap.parse_args(argv)
-    if args.cmd == "credentials":
+    if args.cmd in ("credentials", "certs"):
         f = Path(args.folder)
-        if (f / "users.txt").exists() and not args.force:
-            print(f"error: {f / 'users.txt'} exists (--force replaces it)", file=sys.stderr)
+        first = f / ("users.txt" if args.cmd == "credentials" else "ca.pem")
+        if first.exists() and not args.force:
+            print(f"error: {first} exists (--force replaces it)", file=sys.stderr)
             return 2
-        for name, p in make_credentials(f).items():
+        try:
+            if args.cmd == "credentials":
+                made = make_credentials(f)
+            else:
+                made = make_certs(
+                    f,
+                    args.robot_host or DEFAULT_HOSTS,
+                    args.executor_host or DEFAULT_HOSTS,
+                    args.viewer_host or DEFAULT_HOSTS,
+                    args.days,
+                )
+        except (SecureConfigError, OSError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        for name, p in made.items():
             print(f"{name}: {p}")
         return 0
     try:
-        sc = load_secure(args.config)
+        configs = [load_secure(c) for c in args.config]
+        problems = check_cell(configs)
     except SecureConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    who = f"users {sc.users}" if sc.role == "robot" else f"user '{sc.user}' ({sc.credentials})"
-    print(f"{sc.path}: {sc.role}, prefix {sc.prefix}, {who}, tls {'on' if sc.tls else 'off'}")
+    if problems:
+        print(f"error: {problems[0]}", file=sys.stderr)
+        return 2
+    for sc in configs:
+        who = f"users {sc.users}" if sc.role == "robot" else f"credentials {sc.credentials}"
+        print(f"{sc.path}: {sc.role}, prefix {sc.prefix}, {sc.describe()}; {who}")
     return 0
 
 

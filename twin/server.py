@@ -155,10 +155,12 @@ class TwinServer:
         secure: SecureConfig | None = None,
         applied_log: int = 0,
         rt_priority: bool = True,
+        audit=None,
     ):
         """secure: listen with authentication and the cell's ACL (link.secure; its prefix
         wins). applied_log: keep the last this many applied setpoints per arm. rt_priority:
-        realtime clock: raise the process to SCHED_FIFO / a lower nice where permitted."""
+        realtime clock: raise the process to SCHED_FIFO / a lower nice where permitted.
+        audit: a started link.audit.RobotAudit: drops, holds and the session's peers."""
         from twin.gripper import gripper_geometry
         from twin.sim import Twin
 
@@ -177,6 +179,8 @@ class TwinServer:
             self.session = open_secure_session(secure, listen=[listen], lease_ms=lease_ms)
         else:
             self.session = open_session(listen=[listen], lease_ms=lease_ms)
+        if audit is not None:
+            audit.attach(self.session)
         g = gripper_geometry()
         lim = P.ur12e_limits()
         clock = "lockstep" if lockstep else "realtime"
@@ -197,6 +201,7 @@ class TwinServer:
                 on_setpoint=self._wake.set,
                 max_backlog=REALTIME_BACKLOG,
                 applied_log=applied_log,
+                audit=audit.arm_hook(a) if audit is not None else None,
             )
         self._objects_pub = self.session.declare_publisher(P.objects_key(prefix))
         self.steps = 0
@@ -357,6 +362,13 @@ def add_serve_parser(subparsers) -> None:
         metavar="PATH",
         help="on exit, write every applied setpoint (arm, session, seq, q) as JSON lines",
     )
+    s.add_argument(
+        "--audit",
+        default=None,
+        metavar="PATH",
+        help="with --secure: append the audit log (refused peers, drops, holds) here, mode "
+        "0600 (the console gets it rate-limited either way; docs/deploy.md)",
+    )
     s.set_defaults(fn=_serve)
 
 
@@ -382,9 +394,10 @@ def write_applied_log(server: TwinServer, path) -> None:
 def _serve(args) -> int:
     import zenoh
 
+    from link.audit import RobotAudit
     from link.secure import SecureConfigError, load_secure
 
-    secure = None
+    secure = audit = None
     if args.secure is not None:
         try:
             secure = load_secure(args.secure, role="robot")
@@ -397,6 +410,15 @@ def _serve(args) -> int:
                 file=sys.stderr,
             )
             return 2
+    if args.audit is not None and secure is None:
+        print("error: --audit needs --secure (the audit log is the secure cell's)", file=sys.stderr)
+        return 2
+    if secure is not None:
+        try:
+            audit = RobotAudit(args.audit, name="twin").start()
+        except OSError as e:
+            print(f"error: cannot write the audit log {args.audit}: {e.strerror}", file=sys.stderr)
+            return 2
     try:
         server = TwinServer(
             args.task,
@@ -408,8 +430,11 @@ def _serve(args) -> int:
             secure=secure,
             applied_log=APPLIED_LOG_MAX if args.applied_log else 0,
             rt_priority=not args.no_rt_priority,
+            audit=audit,
         )
     except zenoh.ZError as e:
+        if audit is not None:
+            audit.close()
         print(f"error: cannot listen on {args.listen}: {str(e).split(' at ')[0]}", file=sys.stderr)
         return 3
 
@@ -420,14 +445,18 @@ def _serve(args) -> int:
     signal.signal(signal.SIGINT, _stop)
     mode = "lockstep" if args.lockstep else "realtime"
     auth = ", authenticated" if secure else ""
+    where = secure.endpoint(args.listen) if secure else args.listen
+    sec = f"; {secure.describe()}" if secure else "; no authentication, no acl"
     print(
-        f"twin serving {args.task} ({mode}{auth}) on {args.listen} prefix {server.prefix}",
+        f"twin serving {args.task} ({mode}{auth}) on {where} prefix {server.prefix}{sec}",
         flush=True,
     )
     try:
         server.serve(exit_with_parent=args.exit_with_parent)
     finally:
         server.close()
+        if audit is not None:
+            audit.close()
         if args.applied_log:
             write_applied_log(server, args.applied_log)
         a = server.arms

@@ -57,6 +57,13 @@ def _parser() -> argparse.ArgumentParser:
         help="robot-side secure config (YAML: users file, the cell's ACL; docs/deploy.md)",
     )
     u.add_argument(
+        "--audit",
+        default=None,
+        metavar="PATH",
+        help="with --secure: append the audit log (refused peers, drops, holds) here, mode "
+        "0600 (the console gets it rate-limited either way; docs/deploy.md)",
+    )
+    u.add_argument(
         "--exit-with-parent", action="store_true", help="stop when the parent process dies"
     )
     u.add_argument(
@@ -117,6 +124,7 @@ def run_ur(args, rtde=None, precheck=None) -> int:
     from executor.bridges.server import BridgeArmServer, serve
     from executor.bridges.ur import ConnectError, ServoParams
     from link import protocol as P
+    from link.audit import RobotAudit
     from link.robot import ur12e
     from link.secure import SecureConfigError, load_secure, open_secure_session
     from link.zenoh_cfg import open_session
@@ -140,10 +148,22 @@ def run_ur(args, rtde=None, precheck=None) -> int:
             _err(f"--prefix {args.prefix} but {args.secure} says {secure.prefix}")
             return EXIT_USAGE
         args.prefix = secure.prefix
+    elif args.audit is not None:
+        _err("--audit needs --secure (the audit log is the secure cell's)")
+        return EXIT_USAGE
+    audit = None
+    if secure is not None:
+        try:
+            audit = RobotAudit(args.audit, name=f"bridge {args.arm}").start()
+        except OSError as e:
+            _err(f"cannot write the audit log {args.audit}: {e.strerror}")
+            return EXIT_USAGE
     t0 = time.monotonic()
     try:
         backend, gripper = _connect(args, rtde, precheck)
     except ConnectError as e:
+        if audit is not None:
+            audit.close()
         _err(str(e))
         return EXIT_CONNECT
     import zenoh
@@ -158,6 +178,8 @@ def run_ur(args, rtde=None, precheck=None) -> int:
     except zenoh.ZError as e:
         backend.close()
         gripper.close()
+        if audit is not None:
+            audit.close()
         _err(f"cannot listen on {args.listen}: {str(e).splitlines()[0]}")
         return EXIT_CONNECT
     lim = P.ur12e_limits()
@@ -189,7 +211,10 @@ def run_ur(args, rtde=None, precheck=None) -> int:
         gripper_stroke=gripper.stroke,
         gripper_max_force=gripper.max_force,
         max_backlog=BACKLOG,
+        audit=audit.arm_hook(args.arm) if audit is not None else None,
     )
+    if audit is not None:
+        audit.attach(session)
     diag = session.declare_publisher(P.key(args.prefix, args.arm, "ur"))
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
@@ -198,9 +223,11 @@ def run_ur(args, rtde=None, precheck=None) -> int:
         threading.Thread(target=_watch_parent, args=(stop, os.getppid()), daemon=True).start()
     if secure is not None:
         mode += ", authenticated"
+    where = secure.endpoint(args.listen) if secure is not None else args.listen
+    sec = secure.describe() if secure is not None else "no authentication, no acl"
     print(
-        f"bridge ur {args.arm} ({mode}) robot {args.robot_ip} on {args.listen} "
-        f"prefix {args.prefix} (connected in {time.monotonic() - t0:.2f} s)",
+        f"bridge ur {args.arm} ({mode}) robot {args.robot_ip} on {where} "
+        f"prefix {args.prefix} (connected in {time.monotonic() - t0:.2f} s); {sec}",
         flush=True,
     )
     clock, rc = None, EXIT_OK
@@ -215,6 +242,8 @@ def run_ur(args, rtde=None, precheck=None) -> int:
         backend.close()
         gripper.close()
         session.close()
+        if audit is not None:
+            audit.close()
         c = server.counters
         holds = "; ".join(why for _, why in server.holds[-5:]) or "none"
         print(

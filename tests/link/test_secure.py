@@ -1,7 +1,6 @@
 """link.secure: secure configs (one-line errors), credentials files, the ACL in a real Zenoh
 session (in process, loopback), TLS with a throwaway CA."""
 
-import shutil
 import stat
 import subprocess
 import sys
@@ -180,27 +179,166 @@ def test_wrong_password_fails_fast_with_one_line(creds):
         robot.close()
 
 
-@pytest.mark.skipif(shutil.which("openssl") is None, reason="no openssl to make a test CA")
-def test_tls_with_authentication_and_the_acl(creds):
-    d = creds / "tls"
-    d.mkdir()
+def _certs(folder: Path) -> Path:
+    """The CA and certificates from the command itself (python -m link.secure certs)."""
+    cmd = [sys.executable, "-m", "link.secure", "certs", str(folder)]
+    p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr
+    return folder
 
-    def ssl(*a):
-        subprocess.run(["openssl", *a], cwd=d, check=True, capture_output=True, timeout=60)
 
-    key = ["-newkey", "rsa:2048", "-nodes", "-days", "2"]
-    ssl("req", "-x509", *key, "-keyout", "ca.key", "-out", "ca.pem", "-subj", "/CN=test-ca")
-    ssl("req", *key[:3], "-keyout", "robot.key", "-out", "robot.csr", "-subj", "/CN=robot")
-    (d / "ext.cnf").write_text("subjectAltName=IP:127.0.0.1\n")
-    sign = ["-CA", "ca.pem", "-CAkey", "ca.key", "-CAcreateserial", "-days", "2"]
-    ssl("x509", "-req", "-in", "robot.csr", *sign, "-out", "robot.pem", "-extfile", "ext.cnf")
+def _tls_configs(creds: Path, mutual: bool) -> dict[str, Path]:
+    _certs(creds / "tls")
+    m = "  mutual: true\n" if mutual else ""
+    out = {}
     for role in ("robot", "executor", "viewer"):
-        tls = (
-            "tls:\n  certificate: tls/robot.pem\n  private_key: tls/robot.key\n"
-            if role == "robot"
-            else "tls:\n  root_ca_certificate: tls/ca.pem\n"
-        )
-        text = (creds / f"{role}.yaml").read_text()
-        (creds / f"t{role}.yaml").write_text(text + tls)
+        me = "robot" if role == "robot" else role
+        own = f"  certificate: tls/{me}.pem\n  private_key: tls/{me}.key\n"
+        if role == "robot":
+            tls = own + ("  root_ca_certificate: tls/ca.pem\n" if mutual else "")
+        else:
+            tls = "  root_ca_certificate: tls/ca.pem\n" + (own if mutual else "")
+        out[role] = creds / f"t{role}.yaml"
+        out[role].write_text((creds / f"{role}.yaml").read_text() + "tls:\n" + tls + m)
+    return out
+
+
+def test_the_certs_command_makes_a_ca_and_certificates(tmp_path):
+    from cryptography import x509
+
+    d = _certs(tmp_path / "tls")
+    assert stat.S_IMODE(d.stat().st_mode) == 0o700
+    for f in ("ca.pem", "ca.key", "robot.pem", "robot.key", "executor.pem", "executor.key",
+              "viewer.pem", "viewer.key"):  # fmt: skip
+        assert stat.S_IMODE((d / f).stat().st_mode) == 0o600, f
+    ca = x509.load_pem_x509_certificate((d / "ca.pem").read_bytes())
+    robot = x509.load_pem_x509_certificate((d / "robot.pem").read_bytes())
+    robot.verify_directly_issued_by(ca)
+    san = robot.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    assert [str(ip) for ip in san.get_values_for_type(x509.IPAddress)] == ["127.0.0.1"]
+    assert san.get_values_for_type(x509.DNSName) == ["localhost"]
+    cmd = [sys.executable, "-m", "link.secure", "certs", str(d)]
+    p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "exists" in p.stderr and len(p.stderr.splitlines()) == 1
+    p = subprocess.run(cmd[:-1] + [str(tmp_path / "x"), "--robot-host", "a b"], cwd=REPO,
+                       capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert p.returncode == 2 and "'a b'" in p.stderr and "Traceback" not in p.stderr
+
+
+@pytest.mark.parametrize(
+    "tls, text",
+    [
+        ("tls:\n", "'tls' is empty"),
+        ("tls: {}\n", "'tls' is empty"),
+        ("tls:\n  private_key: tls/robot.key\n", "tls needs certificate on the robot side"),
+        ("tls:\n  certificate: tls/robot.pem\n  private_key: tls/robot.key\n  mutual: true\n",
+         "tls needs root_ca_certificate on the robot side with mutual: true"),
+        ("tls:\n  certificate: tls/robot.pem\n  private_key: tls/loose.key\n",
+         "lets group or others read the private key: chmod 600"),
+        ("tls:\n  certificate: tls/robot.pem\n  private_key: tls/robot.key\n  mutual: yes?\n",
+         "tls mutual must be true or false"),
+    ],
+)  # fmt: skip
+def test_a_tls_block_must_be_complete_or_absent(creds, tls, text):
+    _certs(creds / "tls")
+    loose = creds / "tls" / "loose.key"
+    loose.write_text((creds / "tls" / "robot.key").read_text())
+    loose.chmod(0o640)
+    cfg = creds / "bad.yaml"
+    cfg.write_text((creds / "robot.yaml").read_text() + tls)
+    with pytest.raises(SecureConfigError) as e:
+        load_secure(cfg)
+    assert text in str(e.value) and "\n" not in str(e.value), str(e.value)
+
+
+def test_a_client_tls_block_needs_the_ca_and_its_own_pair_for_mutual(creds):
+    _certs(creds / "tls")
+    for tls, text in [
+        ("tls:\n  certificate: tls/executor.pem\n  private_key: tls/executor.key\n",
+         "tls needs root_ca_certificate on the executor side"),
+        ("tls:\n  root_ca_certificate: tls/ca.pem\n  mutual: true\n",
+         "tls needs certificate on the executor side with mutual: true"),
+        ("tls:\n  root_ca_certificate: tls/ca.pem\n  certificate: tls/executor.pem\n",
+         "certificate and private_key go together"),
+    ]:  # fmt: skip
+        cfg = creds / "bad.yaml"
+        cfg.write_text((creds / "executor.yaml").read_text() + tls)
+        with pytest.raises(SecureConfigError, match=text):
+            load_secure(cfg)
+
+
+def test_users_txt_holds_exactly_the_acl_users(creds):
+    users = creds / "cred" / "users.txt"
+    good = users.read_text()
+    for extra, text in [
+        ("mallory:secret-secret\n", "user 'mallory' is not one the cell's ACL names"),
+        (good.splitlines()[0] + "\n", "user 'executor' is listed twice"),
+        ("viewer\n", "is not 'user:password'"),
+    ]:
+        users.write_text(good + extra)
+        with pytest.raises(SecureConfigError, match=text) as e:
+            load_secure(creds / "robot.yaml")
+        assert "\n" not in str(e.value)
+    users.write_text(good)
+    assert load_secure(creds / "robot.yaml").usernames == ("executor", "viewer")
+
+
+def _check(*configs):
+    cmd = [sys.executable, "-m", "link.secure", "check", *map(str, configs)]
+    return subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60)
+
+
+def test_check_refuses_a_config_that_names_a_user_the_robot_lacks(creds):
+    m = creds / "cred" / "mallory.txt"
+    m.write_text("mallory:secret-secret\n")
+    m.chmod(0o600)
+    (creds / "mallory.yaml").write_text("role: executor\ncredentials: cred/mallory.txt\n")
+    p = _check(creds / "mallory.yaml")
+    assert p.returncode == 2 and "user 'mallory', but a executor config" in p.stderr, p.stderr
+    users = creds / "cred" / "users.txt"
+    users.write_text(users.read_text().splitlines()[0] + "\n")  # executor only
+    p = _check(creds / "robot.yaml", creds / "executor.yaml", creds / "viewer.yaml")
+    assert p.returncode == 2 and len(p.stderr.splitlines()) == 1, p.stderr
+    assert "user 'viewer' is not in" in p.stderr and "Traceback" not in p.stderr
+    p = _check(creds / "robot.yaml", creds / "executor.yaml")
+    assert p.returncode == 0 and "user/password (executor)" in p.stdout, p.stderr
+    assert "tcp (no tls: traffic in clear)" in p.stdout
+
+
+def test_check_says_what_is_in_force_and_refuses_mismatched_tls(creds):
+    t = _tls_configs(creds, mutual=True)
+    p = _check(t["robot"], t["executor"], t["viewer"])
+    assert p.returncode == 0, p.stderr
+    assert (
+        "tls (mutual, certificates of the cell's CA), user/password (executor, viewer), acl"
+        in p.stdout
+    )
+    p = _check(t["robot"], creds / "executor.yaml")  # the executor without tls
+    assert p.returncode == 2 and "tcp (no tls" in p.stderr and "runs tls" in p.stderr, p.stderr
+
+
+def _mutual_round(creds):
+    t = _tls_configs(creds, mutual=True)
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    # a client that trusts the CA but has no certificate of its own: refused under mutual TLS
+    plain = creds / "nocert.yaml"
+    plain.write_text(
+        (creds / "executor.yaml").read_text() + "tls:\n  root_ca_certificate: tls/ca.pem\n"
+    )
+    robot = _Robot(load_secure(t["robot"]), ep)
+    try:
+        with pytest.raises(AuthError):
+            open_secure_session(load_secure(plain), connect=[ep], connect_timeout_ms=1000)
+    finally:
+        robot.close()
+    _acl_round(t["robot"], t["executor"], t["viewer"], f"tcp/127.0.0.1:{free_port()}")
+
+
+def test_mutual_tls_with_the_certs_command_authentication_and_the_acl(creds):
+    _mutual_round(creds)
+
+
+def test_tls_with_authentication_and_the_acl(creds):
+    t = _tls_configs(creds, mutual=False)
     ep = f"tcp/127.0.0.1:{free_port()}"  # rewritten to tls/ by the configs
-    _acl_round(creds / "trobot.yaml", creds / "texecutor.yaml", creds / "tviewer.yaml", ep)
+    _acl_round(t["robot"], t["executor"], t["viewer"], ep)
