@@ -11,6 +11,11 @@ Rules (the package on the left never imports those on the right):
 - a robot bridge (executor/bridges): twin, planner, calibration and the
   rest of executor (it builds on link and its own drivers only);
 - calibration: nothing above it imports it (it may use twin, planner, executor and link);
+- inside the planner: the learned models (planner.grasp, planner.kinematics) import no other
+  part of it; planner.handoff imports neither selection nor motion; motion imports nothing
+  of selection; selection uses only motion's collision checker and key-configuration solver
+  (planner.motion.collision, planner.motion.keyconfig); planner.api, the pipeline, is
+  imported by no planner module but the command line (planner/__main__.py);
 - every shipped package: no module of tests/ or benchmarks/, and no edits of the import path;
 - Rerun: imported only by planner/recording.py, executor/recording.py and
   planner/__main__.py (which opens the stream for `select --rrd`).
@@ -36,6 +41,19 @@ RULES = [
     ("twin", ("planner", "executor", "calibration"), "twin is below planner and executor"),
     ("planner", ("executor", "calibration"), "the planner never imports the executor"),
     ("executor", ("calibration",), "calibration is on top: nothing imports it"),
+]
+#: inside the planner: (module prefix, prefixes it must not import, allowed exceptions, why)
+PLANNER_RULES = [
+    ("planner.grasp", ("planner",), ("planner.grasp",), "a learned model imports no planner"),
+    ("planner.kinematics", ("planner",), ("planner.kinematics",), "the same for the IK"),
+    ("planner.handoff", ("planner.selection", "planner.motion", "planner.api"), (), "below both"),
+    ("planner.motion", ("planner.selection", "planner.api"), (), "motion imports no selection"),
+    (
+        "planner.selection",
+        ("planner.motion", "planner.api"),
+        ("planner.motion.collision", "planner.motion.keyconfig"),
+        "selection uses motion's collision checker and key-configuration solver only",
+    ),
 ]
 BRIDGES = ("executor.bridges",)  #: the real-robot bridge package
 #: the only modules that import rerun
@@ -145,6 +163,25 @@ def test_a_bridge_imports_only_link():
         )
     assert any(within(m, BRIDGES[0]) for m in project_modules()), "no bridge package"
     assert not bad, "a real-robot bridge imports only link:\n" + "\n".join(bad)
+
+
+@pytest.mark.parametrize(
+    "source, banned, allowed, why", PLANNER_RULES, ids=[r[0] for r in PLANNER_RULES]
+)
+def test_planner_layers(source, banned, allowed, why):
+    assert any(within(m, source) for m in project_modules()), source
+    bad = rule_violations(source, banned, allowed=(source, *allowed))
+    assert not bad, f"{why} (docs/architecture.md):\n" + "\n".join(bad)
+
+
+def test_the_pipeline_is_the_planner_top():
+    """planner.api is imported by no planner module but planner.__main__."""
+    bad = [
+        b
+        for b in rule_violations("planner", ("planner.api", "planner.__main__"))
+        if not b.startswith(("planner/api.py", "planner/__main__.py"))
+    ]
+    assert not bad, "\n".join(bad)
 
 
 def test_calibration_is_on_top():
