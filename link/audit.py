@@ -244,11 +244,11 @@ def watch_links(session, parser: ZenohLogParser):
             parser.peers[zid] = str(link.dst)
             if cn:
                 parser.names[zid] = cn
-            kind = "connected"
+            kind, why = "connected", f"authenticated on {link.src}"
         else:
-            kind = "disconnected"
+            kind, why = "disconnected", f"link closed on {link.src}"
         name = f", cert {cn}" if cn else ""
-        parser.audit.record(kind, f"{zid[:8]} ({link.dst}{name})", f"transport {link.src}")
+        parser.audit.record(kind, f"{zid[:8]} ({link.dst}{name})", why)
 
     return session.info.declare_link_events_listener(on_link)
 

@@ -25,8 +25,10 @@ class CellConfigs:
     folder: Path
 
 
-def write_cell_configs(folder: Path) -> CellConfigs:
-    """users.txt, executor.txt, viewer.txt (0600) and robot/executor/viewer.yaml."""
+def write_cell_configs(folder: Path, tls: Path | None = None, mutual: bool = False) -> CellConfigs:
+    """users.txt, executor.txt, viewer.txt (0600) and robot/executor/viewer.yaml; with
+    tls (a folder made by `python -m link.secure certs`) a tls block in each, mutual TLS
+    with mutual."""
     folder = Path(folder)
     cred = make_credentials(folder / "credentials")
     out = {}
@@ -36,7 +38,13 @@ def write_cell_configs(folder: Path) -> CellConfigs:
         ("viewer", f"credentials: {cred['viewer']}"),
     ):
         out[role] = folder / f"{role}.yaml"
-        out[role].write_text(f"role: {role}\n{body}\n")
+        text = f"role: {role}\n{body}\n"
+        if tls is not None:
+            own = f"  certificate: {tls / role}.pem\n  private_key: {tls / role}.key\n"
+            ca = f"  root_ca_certificate: {tls / 'ca.pem'}\n"
+            text += "tls:\n" + (own + ca * mutual if role == "robot" else ca + own * mutual)
+            text += "  mutual: true\n" * mutual
+        out[role].write_text(text)
     return CellConfigs(out["robot"], out["executor"], out["viewer"], folder)
 
 
