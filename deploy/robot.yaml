@@ -1,11 +1,14 @@
 # The robot side's secure config: `python -m executor.bridges ur ... --secure deploy/robot.yaml`
 # or `python -m twin serve TASK --secure deploy/robot.yaml` (docs/deploy.md).
-# It listens with user/password authentication and the cell's ACL (link/secure.py):
-# `executor` may command the arms, `viewer` may only subscribe and query, nothing else.
+# It listens on tls/HOST:PORT with mutual TLS, user/password authentication and the cell's
+# ACL (link/secure.py): `executor` may command the arms, `viewer` may only subscribe and
+# query, nothing else. Made by `python -m link.secure credentials /etc/bicell` and
+# `python -m link.secure certs /etc/bicell/tls --robot-host <robot PC address>`.
 role: robot
 prefix: bicell
-users: /etc/bicell/users.txt       # "user:password" lines, owned by the bridge's user, mode 0600
-# tls:                             # optional: endpoints become tls/HOST:PORT
-#   certificate: /etc/bicell/tls/robot.pem
-#   private_key: /etc/bicell/tls/robot.key
-#   root_ca_certificate: /etc/bicell/tls/ca.pem
+users: /etc/bicell/users.txt       # exactly the executor and viewer lines, mode 0600
+tls:                               # complete or absent; an empty block is refused
+  certificate: /etc/bicell/tls/robot.pem
+  private_key: /etc/bicell/tls/robot.key     # mode 0600
+  root_ca_certificate: /etc/bicell/tls/ca.pem
+  mutual: true                     # every peer shows a certificate of the cell's CA

@@ -2,3 +2,8 @@
 role: viewer
 prefix: bicell
 credentials: ~/.config/bicell/viewer.txt     # one line "viewer:password", mode 0600
+tls:
+  root_ca_certificate: ~/.config/bicell/tls/ca.pem
+  certificate: ~/.config/bicell/tls/viewer.pem
+  private_key: ~/.config/bicell/tls/viewer.key     # mode 0600
+  mutual: true

@@ -1,6 +1,7 @@
 """link.secure: secure configs (one-line errors), credentials files, the ACL in a real Zenoh
 session (in process, loopback), TLS with a throwaway CA."""
 
+import shutil
 import stat
 import subprocess
 import sys
@@ -342,3 +343,48 @@ def test_tls_with_authentication_and_the_acl(creds):
     t = _tls_configs(creds, mutual=False)
     ep = f"tcp/127.0.0.1:{free_port()}"  # rewritten to tls/ by the configs
     _acl_round(t["robot"], t["executor"], t["viewer"], ep)
+
+
+def test_the_documented_sequence_with_the_deploy_configs(tmp_path):
+    """docs/deploy.md section 1 with deploy/*.yaml, /etc/bicell and ~/.config/bicell moved
+    into tmp: credentials, certs, the copies, check of all three configs together."""
+    robot_dir, home = tmp_path / "etc", tmp_path / "home"
+    for cmd in (["credentials", str(robot_dir)], ["certs", str(robot_dir / "tls")]):
+        p = subprocess.run([sys.executable, "-m", "link.secure", *cmd], cwd=REPO,
+                           capture_output=True, text=True, timeout=60)  # fmt: skip
+        assert p.returncode == 0, p.stderr
+    (home / "tls").mkdir(parents=True, mode=0o700)
+    for f in ("executor.txt", "viewer.txt"):
+        shutil.copy2(robot_dir / f, home / f)
+    for f in ("ca.pem", "executor.pem", "executor.key", "viewer.pem", "viewer.key"):
+        shutil.copy2(robot_dir / "tls" / f, home / "tls" / f)
+    cfgs = []
+    for role in ("robot", "executor", "viewer"):
+        text = (REPO / "deploy" / f"{role}.yaml").read_text()
+        text = text.replace("/etc/bicell", str(robot_dir)).replace("~/.config/bicell", str(home))
+        cfgs.append(tmp_path / f"{role}.yaml")
+        cfgs[-1].write_text(text)
+    p = _check(*cfgs)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.count("tls (mutual, certificates of the cell's CA)") == 3, p.stdout
+
+
+def test_under_mutual_tls_a_viewer_certificate_with_the_executor_password_commands_nothing(creds):
+    """The ACL's executor subject needs the executor's certificate as well as its password."""
+    t = _tls_configs(creds, mutual=True)
+    mixed = creds / "mixed.yaml"
+    mixed.write_text(t["executor"].read_text().replace("tls/executor.", "tls/viewer."))
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    robot = _Robot(load_secure(t["robot"]), ep)
+    try:
+        s = open_secure_session(load_secure(mixed), connect=[ep])
+        try:
+            tok = s.liveliness().declare_token("bicell/executor/alive")
+            _stream(s, 50, robot.arm.q.copy(), 7)
+            time.sleep(0.3)
+            assert robot.server.counters.received == 0 and not robot.server.executor_alive
+            tok.undeclare()
+        finally:
+            s.close()
+    finally:
+        robot.close()
