@@ -89,6 +89,7 @@ class AuditLog:
         self.console_per_s, self.name = console_per_s, name
         self.clock, self.wall, self.every_s = clock, wall, every_s
         self.counts: collections.Counter = collections.Counter()  #: lines per kind
+        self._count_lock = threading.Lock()
         self._q: collections.deque[str] = collections.deque()
         self._window = None  # start of the console's current one-second window
         self._shown = 0  # console lines in it
@@ -104,7 +105,8 @@ class AuditLog:
 
     def record(self, kind: str, peer: str, why: str) -> None:
         """One audit line (any thread)."""
-        self.counts[kind] += 1
+        with self._count_lock:
+            self.counts[kind] += 1
         self._q.append(f"{utc(self.wall())} {kind} peer={peer} why={why}")
 
     def drain(self) -> None:
@@ -200,7 +202,8 @@ class ZenohLogTap:
     zenoh-python writes its log to file descriptor 1: `start()` (before the session opens)
     points fd 1 at a pipe read by a thread, and gives Python's `sys.stdout` the original
     stdout back (a new descriptor), so the process's own output is unchanged. A process
-    can do this once (Zenoh's log is set up once per process)."""
+    can do this once (Zenoh's log is set up once per process). With RUST_LOG set, Zenoh logs
+    what it asks for and the tap copies every line to stderr."""
 
     def __init__(self, parser: ZenohLogParser):
         self.parser = parser
@@ -222,8 +225,11 @@ class ZenohLogTap:
         return self
 
     def _read(self, fd: int) -> None:
+        echo = bool(os.environ.get("RUST_LOG"))  # asked for Zenoh's log: it goes to stderr
         with os.fdopen(fd, "r", errors="replace") as f:
             for text in f:
+                if echo:
+                    sys.stderr.write(text)
                 try:
                     self.parser.line(text)
                 except Exception:  # noqa: BLE001 (a line the parser does not know: skip it)

@@ -31,6 +31,7 @@ import signal
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -367,7 +368,8 @@ def add_serve_parser(subparsers) -> None:
         default=None,
         metavar="PATH",
         help="with --secure: append the audit log (refused peers, drops, holds) here, mode "
-        "0600 (the console gets it rate-limited either way; docs/deploy.md)",
+        "0600 (default: audit.log beside stderr's file when stderr is one, as under "
+        "executor sim; the console gets it rate-limited either way; docs/deploy.md)",
     )
     s.set_defaults(fn=_serve)
 
@@ -389,6 +391,16 @@ def write_applied_log(server: TwinServer, path) -> None:
         for x in s.applied
     ]
     atomic_write(path, "".join(f"{ln}\n" for ln in lines))
+
+
+def _beside_console(name: str):
+    """A file beside stderr's when stderr is a file (`executor sim`'s twin.log in the run's
+    folder), else None: where the audit log goes without --audit."""
+    try:
+        err = Path(os.readlink("/proc/self/fd/2"))
+    except OSError:
+        return None
+    return err.with_name(name) if err.is_file() else None
 
 
 def _serve(args) -> int:
@@ -415,7 +427,7 @@ def _serve(args) -> int:
         return 2
     if secure is not None:
         try:
-            audit = RobotAudit(args.audit, name="twin").start()
+            audit = RobotAudit(args.audit or _beside_console("audit.log"), name="twin").start()
         except OSError as e:
             print(f"error: cannot write the audit log {args.audit}: {e.strerror}", file=sys.stderr)
             return 2

@@ -3,6 +3,7 @@
 over TLS and authenticates as the executor user, the plan runs end to end."""
 
 import json
+import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -32,9 +33,13 @@ def test_an_authenticated_executor_runs_make_sim_end_to_end_over_mutual_tls(
     first = log.splitlines()[0]
     assert "authenticated" in first and " on tls/127.0.0.1:" in first, first
     assert "tls (mutual, certificates of the cell's CA), user/password (executor, viewer)" in first
-    # the twin's audit (its console: twin.log): the executor's certificate and its session
-    assert "connected peer=" in log and "cert executor" in log, log[-3000:]
-    assert "end peer=session" in log
+    # the twin's audit: its console (twin.log) and audit.log beside it (0600), which names
+    # the executor's certificate and the end of its session
+    assert "audit twin: " in log and "cert executor" in log, log[-3000:]
+    audit = out / "audit.log"
+    assert stat.S_IMODE(audit.stat().st_mode) == 0o600
+    text = audit.read_text()
+    assert " connected peer=" in text and "cert executor" in text and " end peer=session" in text
 
 
 def test_a_secure_sim_needs_both_configs(tmp_path):
