@@ -1,6 +1,7 @@
 """link.secure: secure configs (one-line errors), credentials files, the ACL in a real Zenoh
 session (in process, loopback), TLS with a throwaway CA."""
 
+import dataclasses
 import shutil
 import stat
 import subprocess
@@ -388,3 +389,37 @@ def test_under_mutual_tls_a_viewer_certificate_with_the_executor_password_comman
             s.close()
     finally:
         robot.close()
+
+
+def test_check_cell_refuses_a_password_or_prefix_that_differs(creds):
+    from link.secure import check_cell
+
+    robot, exe = load_secure(creds / "robot.yaml"), load_secure(creds / "executor.yaml")
+    assert check_cell([robot, exe]) == []
+    wrong = dataclasses.replace(exe, password="not-the-password")
+    assert check_cell([robot, wrong]) == [
+        f"{exe.path}: the password of 'executor' differs from {robot.users}"
+    ]
+    other = dataclasses.replace(exe, prefix="cell2")
+    assert check_cell([robot, other]) == [f"{exe.path}: prefix cell2, but {robot.path} says bicell"]
+
+
+def test_certificates_are_valid_from_now_for_the_days_asked(tmp_path):
+    import datetime
+
+    from cryptography import x509
+
+    from link.secure import make_certs
+
+    now = datetime.datetime(2030, 1, 2, 3, 4, 5, tzinfo=datetime.UTC)
+    made = make_certs(tmp_path / "tls", robot_hosts=["10.0.0.5", "robot-pc"], days=30, now=now)
+    c = x509.load_pem_x509_certificate(made["robot.pem"].read_bytes())
+    assert c.not_valid_before_utc == now - datetime.timedelta(minutes=5)
+    assert c.not_valid_after_utc == now + datetime.timedelta(days=30)
+    san = c.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    assert [str(x) for x in san.get_values_for_type(x509.IPAddress)] == ["10.0.0.5"]
+    assert san.get_values_for_type(x509.DNSName) == ["robot-pc"]
+    e = x509.load_pem_x509_certificate(made["executor.pem"].read_bytes())
+    cn = e.subject.get_attributes_for_oid(x509.oid.NameOID.COMMON_NAME)[0].value
+    eku = e.extensions.get_extension_for_class(x509.ExtendedKeyUsage).value
+    assert cn == "executor" and x509.oid.ExtendedKeyUsageOID.CLIENT_AUTH in eku
