@@ -69,6 +69,17 @@ def utc(t: float) -> str:
     return d.strftime("%Y-%m-%dT%H:%M:%S.") + f"{d.microsecond // 1000:03d}Z"
 
 
+def beside_console(name: str) -> Path | None:
+    """A file beside stderr's when stderr is a file (`executor sim`'s twin.log in the run's
+    folder, a bridge's log under a service manager), else None: where the robot side's
+    audit log goes without --audit."""
+    try:
+        err = Path(os.readlink("/proc/self/fd/2"))
+    except OSError:
+        return None
+    return err.with_name(name) if err.is_file() else None
+
+
 class AuditLog:
     """Audit lines to a file (all) and the console (rate-limited). `record` may be called
     from any thread and never blocks on I/O: lines are queued and written by `drain`, which

@@ -31,7 +31,6 @@ import signal
 import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -393,20 +392,10 @@ def write_applied_log(server: TwinServer, path) -> None:
     atomic_write(path, "".join(f"{ln}\n" for ln in lines))
 
 
-def _beside_console(name: str):
-    """A file beside stderr's when stderr is a file (`executor sim`'s twin.log in the run's
-    folder), else None: where the audit log goes without --audit."""
-    try:
-        err = Path(os.readlink("/proc/self/fd/2"))
-    except OSError:
-        return None
-    return err.with_name(name) if err.is_file() else None
-
-
 def _serve(args) -> int:
     import zenoh
 
-    from link.audit import RobotAudit
+    from link.audit import RobotAudit, beside_console
     from link.secure import SecureConfigError, load_secure
 
     secure = audit = None
@@ -426,10 +415,11 @@ def _serve(args) -> int:
         print("error: --audit needs --secure (the audit log is the secure cell's)", file=sys.stderr)
         return 2
     if secure is not None:
+        path = args.audit or beside_console("audit.log")
         try:
-            audit = RobotAudit(args.audit or _beside_console("audit.log"), name="twin").start()
+            audit = RobotAudit(path, name="twin").start()
         except OSError as e:
-            print(f"error: cannot write the audit log {args.audit}: {e.strerror}", file=sys.stderr)
+            print(f"error: cannot write the audit log {path}: {e.strerror}", file=sys.stderr)
             return 2
     try:
         server = TwinServer(

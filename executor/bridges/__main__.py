@@ -61,7 +61,8 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         metavar="PATH",
         help="with --secure: append the audit log (refused peers, drops, holds) here, mode "
-        "0600 (the console gets it rate-limited either way; docs/deploy.md)",
+        "0600 (default: audit-ARM.log beside stderr's file when stderr is one; the console "
+        "gets it rate-limited either way; docs/deploy.md)",
     )
     u.add_argument(
         "--exit-with-parent", action="store_true", help="stop when the parent process dies"
@@ -124,7 +125,7 @@ def run_ur(args, rtde=None, precheck=None) -> int:
     from executor.bridges.server import BridgeArmServer, serve
     from executor.bridges.ur import ConnectError, ServoParams
     from link import protocol as P
-    from link.audit import RobotAudit
+    from link.audit import RobotAudit, beside_console
     from link.robot import ur12e
     from link.secure import SecureConfigError, load_secure, open_secure_session
     from link.zenoh_cfg import open_session
@@ -154,9 +155,10 @@ def run_ur(args, rtde=None, precheck=None) -> int:
     audit = None
     if secure is not None:
         try:
-            audit = RobotAudit(args.audit, name=f"bridge {args.arm}").start()
+            path = args.audit or beside_console(f"audit-{args.arm}.log")
+            audit = RobotAudit(path, name=f"bridge {args.arm}").start()
         except OSError as e:
-            _err(f"cannot write the audit log {args.audit}: {e.strerror}")
+            _err(f"cannot write the audit log {path}: {e.strerror}")
             return EXIT_USAGE
     t0 = time.monotonic()
     try:

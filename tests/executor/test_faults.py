@@ -505,6 +505,7 @@ def test_a_secure_config_that_cannot_be_used_is_one_line(cell, tmp_path, cup_pla
         (run + [str(loose_key)], "lets group or others read the private key: chmod 600"),
         (serve + [str(cell.executor)], "needs a robot config"),
         (serve + [str(empty_tls)], "'tls' is empty"),
+        (serve + [str(cell.robot), "--audit", str(tmp_path)], "cannot write the audit log"),
         (bridge + [str(extra_user)], "user 'mallory' is not one the cell's ACL names"),
         (bridge + [str(tmp_path / "missing.yaml")], "no such secure config"),
     ]
