@@ -103,7 +103,7 @@ def _sim(args) -> int:
         name = Path(args.task).stem
         args.out = args.out or str(runs_dir() / f"{name}-{stamp()}")
         cfg = PlanConfig(mode=args.mode, seed=args.seed, pairs=args.pairs, k=args.k,
-                         mcmc=args.mcmc)  # fmt: skip
+                         mcmc=args.mcmc, strategy=args.strategy)  # fmt: skip
         try:
             res = plan(args.task, cfg, log=lambda m: print(m, flush=True))
         except (TaskError, CellConfigError, ValueError) as e:
@@ -179,6 +179,13 @@ def main(argv=None) -> int:
     g.add_argument("--pairs", type=int, default=200)
     g.add_argument("--k", type=int, default=3)
     g.add_argument("--mcmc", type=int, default=5)
+    g.add_argument(
+        "--strategy",
+        default="handover",
+        choices=("handover", "direct", "auto"),
+        help="scene mode: handover (default), direct (one arm picks and places), auto (the "
+        "shorter estimated cycle time)",
+    )
     _add_exec_args(s)
     s.set_defaults(fn=_sim)
     args = p.parse_args(argv)

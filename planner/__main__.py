@@ -35,6 +35,13 @@ def _add_selection_args(p: argparse.ArgumentParser, modes=CONFIGS) -> None:
     )
     p.add_argument("--rrd", default=None, help="write a Rerun recording of the selection")
     p.add_argument(
+        "--strategy",
+        default="handover",
+        choices=("handover", "direct", "auto"),
+        help="scene mode: handover (default), direct (one arm picks and places), auto (the "
+        "shorter estimated cycle time)",
+    )
+    p.add_argument(
         "--attempts",
         type=int,
         default=None,
@@ -54,6 +61,7 @@ def plan_config(args):
         seed=args.seed,
         attempts=None if args.attempts is None else max(1, args.attempts),
         threads=args.threads,
+        strategy=args.strategy,
     )
 
 

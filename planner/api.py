@@ -61,8 +61,20 @@ class PlanConfig:
     #: IK the smoothness energy differentiates through: "subnet" (SubnetIK, the method) or
     #: "analytic_fd" (the analytic IK with finite-difference gradients: the paper's appendix)
     ik: str = "subnet"
+    #: how the object is reoriented (the `scene` mode): handover (the default), direct (one
+    #: arm picks and places) or auto (the shorter estimated cycle time); the method's modes
+    #: and the baseline always hand over
+    strategy: str = "handover"
 
     def __post_init__(self):
+        from planner.selection.sampler import SCENE_STRATEGIES
+
+        if self.strategy not in SCENE_STRATEGIES:
+            raise ValueError(f"strategy must be one of {', '.join(SCENE_STRATEGIES)}, "
+                             f"got '{self.strategy}'")  # fmt: skip
+        if self.strategy != "handover" and self.mode != "scene":
+            raise ValueError(f"strategy '{self.strategy}' needs mode scene (mode {self.mode} "
+                             "always hands over)")  # fmt: skip
         if self.mode not in CONFIGS:
             raise ValueError(f"mode must be one of {', '.join(CONFIGS)}, got '{self.mode}'")
         if self.ik not in IK_CHOICES:
@@ -76,8 +88,13 @@ class PlanConfig:
 
     def sampler_config(self, seed: int) -> SamplerConfig:
         if self.sampler is not None:
-            return replace(self.sampler, seed=seed)
-        return SamplerConfig(mode=self.mode, k=self.k, mcmc=self.mcmc, pairs=self.pairs, seed=seed)
+            sc = replace(self.sampler, seed=seed)
+        else:
+            sc = SamplerConfig(mode=self.mode, k=self.k, mcmc=self.mcmc, pairs=self.pairs,
+                               seed=seed)  # fmt: skip
+        if self.strategy != sc.scene.strategy and self.strategy != "handover":
+            sc = replace(sc, scene=replace(sc.scene, strategy=self.strategy))
+        return sc
 
 
 @dataclass(frozen=True)
@@ -225,12 +242,11 @@ class Planner:
         arrays = trace.arrays() if trace is not None and trace.steps else None
         if not sel.feasible:
             log(f"[select] {sel.reason}")
-        elif sel.energies:
-            e = sel.energies
-            log(
-                f"[select] chosen: smooth {e['smooth']:.3f} rad, regrasp {e['regrasp']:.3f}, "
-                f"conf PK {sel.confidence['pk']:.2f} PL {sel.confidence['pl']:.2f}"
-            )
+        elif sel.best is not None:
+            e, c = sel.energies, sel.confidence
+            terms = ", ".join(f"{k} {e[k]:.3f}" for k in ("smooth", "regrasp", "travel") if k in e)
+            log(f"[select] chosen: {sel.best.strategy}, {terms}, conf PK {c['pk']:.2f} PL "
+                f"{c['pl']:.2f}")  # fmt: skip
         return sel, arrays
 
     def plan_tuple(self, chosen: ChosenTuple) -> MotionResult:
@@ -297,7 +313,7 @@ class Planner:
     def _build(self, sel, chosen: ChosenTuple, motion: MotionResult, seed, rank, motion_s) -> Plan:
         scores = sel.plan_scores(rank)
         scores["segments"] = dict(motion.planners)  # segment -> how it was planned
-        settings = {"mode": sel.mode, **sel.settings}
+        settings = {"mode": sel.mode, **sel.settings, "strategy": chosen.strategy}
         plan = build_plan(self.scene, chosen, motion, seed=seed, settings=settings,
                           scores=scores)  # fmt: skip
         plan.metrics.update(

@@ -70,18 +70,25 @@ class Roles(NamedTuple):
 @dataclass(frozen=True)
 class KeyPoses:
     pk: np.ndarray  #: (4, 4) T_world_grasp, holding arm picks
-    ho: np.ndarray  #: (4, 4) holding arm at the handover
-    rg: np.ndarray  #: (4, 4) receiving arm regrasps
+    ho: np.ndarray | None  #: (4, 4) holding arm at the handover (None: no handover)
+    rg: np.ndarray | None  #: (4, 4) receiving arm regrasps (None: no handover)
     pl: np.ndarray  #: (4, 4) receiving arm places
 
     def as_dict(self) -> dict[str, np.ndarray]:
-        return {k: getattr(self, k) for k in KEYS}
+        """The poses there are (a one-arm tuple has no HO and RG)."""
+        return {k: getattr(self, k) for k in KEYS if getattr(self, k) is not None}
 
     @classmethod
     def of(cls, kp: KeyPoses | Mapping) -> KeyPoses:
         if isinstance(kp, KeyPoses):
             return kp
-        return cls(**{k: np.array(kp[k], float) for k in KEYS})
+        return cls(**{k: None if kp.get(k) is None else np.array(kp[k], float) for k in KEYS})
+
+
+#: how a tuple reorients the object: `handover` (the holding arm picks and hands over, the
+#: receiving arm regrasps and places: the method's) or `direct` (one arm picks and places,
+#: the grasp fixed on the object: Roles(arm, arm), no HO / RG)
+STRATEGIES = ("handover", "direct")
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,11 +106,15 @@ class ChosenTuple:
     #: the place passed without a free pre-place and retreat: motion moves into the place
     #: itself and leaves without the straight retreat
     direct_place: bool = False
+    strategy: str = "handover"  #: one of STRATEGIES
 
     def __post_init__(self):
         bad = set(self.q) - set(CONFIG_POSES)
         if bad:
             raise ValueError(f"unknown key configuration(s) {sorted(bad)}")
+        if self.strategy not in STRATEGIES:
+            raise ValueError(f"strategy must be one of {', '.join(STRATEGIES)}, "
+                             f"got '{self.strategy}'")  # fmt: skip
         object.__setattr__(self, "roles", Roles.of(self.roles))
         object.__setattr__(self, "key_poses", KeyPoses.of(self.key_poses))
         object.__setattr__(
@@ -126,6 +137,7 @@ class ChosenTuple:
             "G_pl": arr(self.G_pl),
             "confidence": list(self.confidence),
             "direct_place": self.direct_place,
+            "strategy": self.strategy,
         }
 
     @classmethod
@@ -141,6 +153,7 @@ class ChosenTuple:
             G_pl=arr(d.get("G_pl")),
             confidence=tuple(float(c) for c in d.get("confidence", (np.nan, np.nan))),
             direct_place=bool(d.get("direct_place", False)),
+            strategy=str(d.get("strategy", "handover")),
         )
 
 
@@ -242,7 +255,8 @@ def pre_poses(key: KeyPoses | dict, cfg: MotionConfig) -> dict[str, np.ndarray]:
     prepick / prerg: the grasp backed off along its approach; lift: the pick raised;
     extract: the pick backed off along its approach, just off its support; short_lifts: the
     pick raised by each of lift_heights (a list, highest first);
-    ho_retreat: the holding gripper backed off after the handover; place: the place pose
+    ho_retreat: the holding gripper backed off after the handover (these three only with a
+    handover: RG given); place: the place pose
     `place_clearance` above the target; preplace: from above, straight above it, from the
     side (a shelf), backed off along the approach just above the support.
     """
@@ -253,17 +267,19 @@ def pre_poses(key: KeyPoses | dict, cfg: MotionConfig) -> dict[str, np.ndarray]:
     above = offset_pose(pl, up=cfg.pregrasp_offset)
     preplace = np.where(from_above[..., None, None], above, side)
     place = offset_pose(pl, up=cfg.place_clearance)
-    pk = k["pk"]
-    return {
+    pk, rg, ho = k["pk"], k.get("rg"), k.get("ho")
+    handover = {} if rg is None else {
+        "prerg": offset_pose(rg, back=cfg.pregrasp_offset),
+        # halfway along the regrasp approach (the filter checks the line between the ends)
+        "prerg_mid": offset_pose(rg, back=cfg.pregrasp_offset / 2),
+        "ho_retreat": offset_pose(ho, back=cfg.retreat_offset),
+    }  # fmt: skip
+    return handover | {
         "prepick": offset_pose(pk, back=cfg.pregrasp_offset),
         "lift": offset_pose(pk, up=cfg.lift_height),
         "extract": offset_pose(pk, back=cfg.pregrasp_offset, up=cfg.extract_lift),
         # the shorter lifts, highest first: a list of poses (or batches)
         "short_lifts": [offset_pose(pk, up=h) for h in sorted(cfg.lift_heights, reverse=True)],
-        "prerg": offset_pose(k["rg"], back=cfg.pregrasp_offset),
-        # halfway along the regrasp approach (the filter checks the line between the ends)
-        "prerg_mid": offset_pose(k["rg"], back=cfg.pregrasp_offset / 2),
-        "ho_retreat": offset_pose(k["ho"], back=cfg.retreat_offset),
         "place": place,
         "preplace": preplace,
         "pl_retreat": offset_pose(place, back=cfg.retreat_offset),

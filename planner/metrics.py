@@ -25,17 +25,33 @@ def _travel(plan, arm, phases, plan_cell):
     return dq, length, dur
 
 
+def holding_intervals(plan: Plan) -> list[tuple[str, int, int]]:
+    """(arm, grip phase index, index of that arm's next release) for every grip: where each
+    arm holds the object. A handover plan: the holding arm from the pick to the handover
+    release, the receiving arm from the regrasp to the place; a one-arm plan: one interval."""
+    out = []
+    for i, ph in enumerate(plan.phases):
+        if ph.kind != "grip":
+            continue
+        (arm,) = ph.arms
+        later = range(i + 1, len(plan.phases))
+        j = next((k for k in later if plan.phases[k].kind == "release"
+                  and arm in plan.phases[k].arms), None)  # fmt: skip
+        if j is None:
+            raise ValueError(f"plan: {arm} grips in phase {i} '{ph.name}' and never lets go")
+        out.append((arm, i, j))
+    return out
+
+
 def plan_metrics(plan: Plan, cell: CellConfig) -> dict:
-    """traj_delta_rad, traj_len_m, dur_s (PK->HO of the holding arm + RG->PL of the receiving
-    arm, along the planned paths) and the whole-sequence joint travel without home moves."""
-    H, R = plan.roles["holding"], plan.roles["receiving"]
-    i_pick = plan.phase_index("grip", "pick")
-    i_ho_end = plan.phase_index("grip", "regrasp")
-    i_rg = i_ho_end
-    i_pl = plan.phase_index("release", "place")
-    dq_h, len_h, dur_h = _travel(plan, H, plan.phases[i_pick:i_ho_end], cell)
-    # the receiving arm from RG to PL: skip its approach to RG, start after the regrasp
-    dq_r, len_r, dur_r = _travel(plan, R, plan.phases[i_rg:i_pl], cell)
+    """traj_delta_rad, traj_len_m, dur_s (the travel of each arm while it holds the object,
+    along the planned paths: PK->HO of the holding arm + RG->PL of the receiving arm in a
+    handover, PK->PL of the one arm otherwise) and the whole-sequence joint travel without
+    home moves."""
+    dq = length = dur = 0.0
+    for arm, i, j in holding_intervals(plan):
+        a, b, c = _travel(plan, arm, plan.phases[i:j], cell)
+        dq, length, dur = dq + a, length + b, dur + c
     total = 0.0
     for ph in plan.phases:
         if not ph.is_motion:
@@ -48,9 +64,9 @@ def plan_metrics(plan: Plan, cell: CellConfig) -> dict:
                 continue  # moves from and to home are excluded
             total += float(np.abs(np.diff(ph.q[a], axis=0)).sum())
     return {
-        "traj_delta_rad": dq_h + dq_r,
-        "traj_len_m": len_h + len_r,
-        "dur_s": dur_h + dur_r,
+        "traj_delta_rad": dq,
+        "traj_len_m": length,
+        "dur_s": dur,
         "traj_delta_all_rad": total,
         "plan_duration_s": plan.duration,
     }

@@ -97,8 +97,10 @@ class Segments:
     # --- state ---------------------------------------------------------------------------
     def _reset_state(self):
         cell = self.scene.cell
-        self.q = {a: cell.home(a) for a in (self.H, self.R)}
-        self.width = {self.H: self.open_w, self.R: self.open_w}
+        # both arms, the holding one first (a one-arm tuple: the other stays at home)
+        arms = (self.H, self.R) if self.H != self.R else (self.H, self._other(self.H))
+        self.q = {a: cell.home(a) for a in arms}
+        self.width = {a: self.open_w for a in arms}
         self.held: Held | None = None
         self.T_obj = self.scene.task.T_world_object_init.copy()
         self.phases: list[Phase] = []
@@ -112,6 +114,10 @@ class Segments:
 
     def _fallback(self, what: str, reason: str) -> None:
         self.fallbacks.append({"what": what, "reason": reason})
+
+    @staticmethod
+    def _other(arm: str) -> str:
+        return next(a for a in ARMS if a != arm)
 
     @contextmanager
     def arms_at(self, q: dict | None = None):
@@ -131,7 +137,7 @@ class Segments:
     def _checks(self, arm: str):
         """(free(q6) -> bool, free_many(Q (N, 6)) -> bool) for arm in the current context
         (the other arm where it is, the grippers' openings, the object held or resting)."""
-        other = self.R if arm == self.H else self.H
+        other = self._other(arm)
         q_other, ctx = self.q[other].copy(), self._context()
         if self.cfg.sphere_precheck:
             self.checker.set_state({arm: self.q[arm], other: q_other}, **ctx)

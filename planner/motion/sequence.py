@@ -34,6 +34,7 @@ from planner.handoff import (
     pregrasp_width,
 )
 from planner.motion.segments import MotionError, Segments
+from planner.motion.timing import Trajectory
 
 #: [rad] shoulder-pan turns of the holding arm, from home, tried (in the order that takes
 #: its tool farthest from the other arm's base) when the receiving arm finds no way home past
@@ -63,7 +64,8 @@ class SequencePlanner(Segments):
     """Plans one ChosenTuple (or bare KeyPoses, the cell's roles, every configuration
     solved here) into a MotionResult."""
 
-    def _short_lift(self, arm: str, T_pk: np.ndarray, q_ho: np.ndarray, heights) -> tuple | None:
+    def _short_lift(self, arm: str, T_pk: np.ndarray, q_ho: np.ndarray, heights,
+                    dest: str = "handover") -> tuple | None:  # fmt: skip
         """Lift by the first of `heights` [m] from which the straight joint move to q_ho is
         free (the lift itself a free joint move within the tool speed); adds the lift and
         returns the timed move to HO for parallel(), or None (nothing added)."""
@@ -77,21 +79,21 @@ class SequencePlanner(Segments):
             if up is None:
                 continue
             with self.arms_at({arm: q_up}):
-                to_ho = self.straight(arm, q_ho, f"{arm} lift -> handover")
+                to_ho = self.straight(arm, q_ho, f"{arm} lift -> {dest}")
             if to_ho is not None:
                 self.planners[f"{arm} lift"] = f"joint, {h * 100:.0f} cm"
                 self._add_motion("lift", f"{arm} lift", {arm: up})
-                self.planners[f"{arm} lift -> handover"] = "straight"
-                return (arm, to_ho, f"{arm} lift -> handover")
+                self.planners[f"{arm} lift -> {dest}"] = "straight"
+                return (arm, to_ho, f"{arm} lift -> {dest}")
         return None
 
-    def _lift_or_extract(self, arm: str, T_pk, pp: dict, q_ho) -> tuple:
+    def _lift_or_extract(self, arm: str, T_pk, pp: dict, q_ho, dest: str = "handover") -> tuple:
         """The full lift; when it collides (a ceiling, a shelf over the object), the first
         free of: the pick extracted back along its approach (pre_poses()["extract"]), the
         shorter lifts; each followed by a planned move to q_ho (parallel())."""
         name = f"{arm} lift"
-        tries = [("lift", pp["lift"], False, f"{arm} lift -> handover")]
-        tries.append(("extract", pp["extract"], False, f"{arm} extract -> handover"))
+        tries = [("lift", pp["lift"], False, f"{arm} lift -> {dest}")]
+        tries.append(("extract", pp["extract"], False, f"{arm} extract -> {dest}"))
         hs = sorted(self.cfg.lift_heights, reverse=True)
         for h, T_up in zip(hs, pp["short_lifts"], strict=True):
             tries.append((f"lift {h * 100:.0f} cm", T_up, False, tries[0][3]))
@@ -175,13 +177,20 @@ class SequencePlanner(Segments):
         q_start = {a: q.copy() for a, q in self.q.items()}
         key, pp = t.key_poses, pre_poses(t.key_poses, self.cfg)
         keys: dict[str, dict[str, np.ndarray]] = {}
-        self._open_for_grasps(key)
+        self._open_for_grasps(key, one_arm=t.strategy == "direct")
         self._pick(key, pp, keys)
-        self._handover(key, pp, keys)
-        self._place(key, pp, keys)
+        if t.strategy == "direct":
+            self._transfer(key, pp, keys)
+        else:
+            self._handover(key, pp, keys)
+            self._place(key, pp, keys)
         self.release(R, f"{R} release (place)", stage="place")
         self.retreat(R, pp["place"], pp["pl_retreat"], f"{R} retreat")
-        self._way_home(H, R)
+        if t.strategy == "direct":
+            self._add_motion("move", f"{R} -> home", {R: self.move(R, self.scene.cell.home(R),
+                                                                   "R home")})  # fmt: skip
+        else:
+            self._way_home(H, R)
         st1 = self._stats()
         return MotionResult(
             self.phases, keys, q_start, self.planners, time.perf_counter() - t0, Roles(H, R),
@@ -223,12 +232,13 @@ class SequencePlanner(Segments):
         self.sources[pose] = "motion"
         return out
 
-    def _open_for_grasps(self, key: KeyPoses) -> None:
-        """Each gripper opened just enough for its grasp (clear of neighbours in a bin)."""
+    def _open_for_grasps(self, key: KeyPoses, one_arm: bool = False) -> None:
+        """Each gripper opened just enough for its grasp (clear of neighbours in a bin); one
+        arm: only its gripper, for the pick."""
         task = self.scene.task
         uses = ((self.H, key.pk, task.T_world_object_init, "pick"),
                 (self.R, key.pl, task.T_world_object_target, "regrasp"))  # fmt: skip
-        for arm, T_g, T_o, what in uses:
+        for arm, T_g, T_o, what in uses[: 1 if one_arm else 2]:
             w = held_width(np.linalg.inv(T_g) @ T_o, self.P_object)
             self.release(arm, f"{arm} open for {what}", pregrasp_width(w, self.cfg, self.open_w))
 
@@ -289,6 +299,39 @@ class SequencePlanner(Segments):
         self.handover_release(H, R, key.rg, f"{H} release (handover)")
         keys["ho"], keys["rg"] = {H: self.q[H].copy()}, {R: self.q[R].copy()}
         self.retreat(H, key.ho, pp["ho_retreat"], f"{H} retreat")
+
+    def _transfer(self, key: KeyPoses, pp: dict, keys: dict) -> None:
+        """One arm from the pick to the place (the other stays home): the straight joint move
+        when free, else off the support (a short lift that frees the move, the full lift, or
+        extracted along the approach) and a free move to the pre-place, then the approach; a
+        planned move into the place itself where no pre-place is free (recorded)."""
+        A, c = self.H, self.cfg
+        q_ref = self.chosen.q.get("pl")
+        q_place = self._config("place", pp["place"], "place", q_ref=q_ref, required=False)
+        to_pl = None
+        if c.direct and q_place is not None:
+            to_pl = self.straight(A, q_place, f"{A} pick -> place")
+        if to_pl is not None:
+            self.planners[f"{A} pick -> place"] = "straight (direct)"
+            self._add_motion("move", f"{A} pick -> place", {A: to_pl})
+            keys["pl"] = {A: self.q[A].copy()}
+            return
+        q_prepl = self._config("preplace", pp["preplace"], "pre-place", q_ref=q_ref,
+                               required=q_place is None)  # fmt: skip
+        goal, dest = (q_prepl, "pre-place") if q_prepl is not None else (q_place, "place")
+        first = self._short_lift(A, key.pk, goal, c.lift_heights, dest)
+        if first is None:  # the full lift, else extracted along the approach (a ceiling)
+            first = self._lift_or_extract(A, key.pk, pp, goal, dest)
+        _, g, name = first
+        tr = g if isinstance(g, Trajectory) else self.move(A, g, name)
+        self._add_motion("move", name, {A: tr})
+        if q_prepl is not None:
+            keys["preplace"] = {A: q_prepl}
+            self.cartesian(A, pp["preplace"], pp["place"], "approach", f"{A} approach place",
+                           q_end=q_place)  # fmt: skip
+        else:
+            self._fallback("preplace", "no free pre-place: a planned move into the place")
+        keys["pl"] = {A: self.q[A].copy()}
 
     def _place(self, key: KeyPoses, pp: dict, keys: dict) -> None:
         """H home while R goes to the place: directly when that straight move is free, else

@@ -30,6 +30,7 @@ from planner.selection.tuple import pose_from_vec, regrasp_pose
 MODES = ("full", "ho", "noebm", "nomcmc")  #: the method's configurations (Algorithm 1)
 SCENE = "scene"  #: the scene-aware selection (planner.selection.scene), the default
 SELECTION_MODES = (*MODES, SCENE)
+SCENE_STRATEGIES = ("handover", "direct", "auto")  #: SceneConfig.strategy
 BASELINE = "reorientbot"  #: the adapted ReorientBot baseline (planner.selection.baseline)
 CONFIGS = (*SELECTION_MODES, BASELINE)  #: every configuration a selection can run
 
@@ -118,8 +119,17 @@ class SceneConfig:
     #: between -screen_tol and screen_clearance are checked exactly after the clear ones
     #: (in a bin the 2 cm SDF reads the floor close: bridge_brick's feasible picks are there)
     screen_tol: float = 0.01
+    #: how the object is reoriented: handover (the method's sequence, the default), direct
+    #: (one arm picks and places with the same grasp: planner.selection.scene_direct) or auto
+    #: (both, the one with the shorter estimated cycle time, joint travel the tie-break)
+    strategy: str = "handover"
+    #: antipodal candidates tried one-handed (besides the feasible picks and places found)
+    direct_candidates: int = 1000
 
     def __post_init__(self):
+        if self.strategy not in SCENE_STRATEGIES:
+            raise ValueError(f"strategy must be one of {', '.join(SCENE_STRATEGIES)}, "
+                             f"got '{self.strategy}'")  # fmt: skip
         if self.roles not in ROLE_POLICIES:
             raise ValueError(f"roles must be one of {', '.join(ROLE_POLICIES)}, got '{self.roles}'")
         if min(self.proposals, self.keep, self.handovers, self.max_batches,

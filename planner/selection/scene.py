@@ -59,6 +59,7 @@ from planner.selection.scene_base import (  # noqa: F401  (the mode's constants,
     GraspPool,
     _np64,
 )
+from planner.selection.scene_direct import OneArm
 from planner.selection.scene_grasps import GraspProposals
 from planner.selection.scene_pairing import Pairing
 from planner.selection.scene_reason import Reasons
@@ -91,7 +92,7 @@ class _Run:
         return int(sum(t.ok for t in self.tuples))
 
 
-class SceneSelection(GraspProposals, GraspScreen, Pairing, Reasons):
+class SceneSelection(GraspProposals, GraspScreen, Pairing, Reasons, OneArm):
     """The `scene` mode on the models and context of a Selector."""
 
     def __init__(self, selector, clock=time.perf_counter, budget_clock=None):
@@ -163,7 +164,9 @@ class SceneSelection(GraspProposals, GraspScreen, Pairing, Reasons):
             roles.append(self.cell_roles.swapped())
         st = _Run(roles, np.random.default_rng(cfg.seed))
         self.overlapping = self.paired = self.grippers_hit = 0
-        for b in range(sc.max_batches):
+        # one-handed only: no handover batches (the one-arm candidates are geometric)
+        batches = 0 if sc.strategy == "direct" else sc.max_batches
+        for b in range(batches):
             cf = st.cf
             spent, wall = self.budget_clock() - cpu_start, self.clock() - t_start
             if b > 0 and (
@@ -343,11 +346,22 @@ class SceneSelection(GraspProposals, GraspScreen, Pairing, Reasons):
         if terms:
             sel.mean_terms = {k: float(np.mean(v)) for k, v in terms.items()}
         feas = [t for t in st.tuples if t.ok]
-        if feas:
-            self._rank(sel, feas, sc)
+        direct = []
+        if sc.strategy != "handover":
+            t_d = self.clock()
+            direct = self.direct_tuples(cfg, sc, st)
+            timing["direct_s"] = self.clock() - t_d
+            sel.cf += len(direct)
+            sel.n += counts["direct_checked"]
+        if sc.strategy == "direct":
+            feas = direct
+        if feas or direct:
+            self._choose(sel, feas if sc.strategy != "direct" else [], direct, sc)
             sel.feasible = True
-            if log is not None:
-                self._log_final(log, feas)
+            if log is not None and any(t.strategy == "handover" for t in feas):
+                self._log_final(log, [t for t in feas if t.strategy == "handover"])
+        elif sc.strategy == "direct":
+            sel.reason = "no feasible one-arm tuple: " + self.direct_reason(counts)
         else:
             sel.reason = "no feasible tuple: " + self.reason(sel, counts, st.arms_for)
         t_end = self.clock()
@@ -376,8 +390,29 @@ class SceneSelection(GraspProposals, GraspScreen, Pairing, Reasons):
                 out.setdefault(n, []).extend(v.numpy().tolist())
         return out
 
-    def _rank(self, sel, feas: list[Candidate], sc: SceneConfig) -> None:
-        travel = np.array([l1(t.q["pk"], t.q["ho"]) + l1(t.q["rg"], t.q["pl"]) for t in feas])
+    def _choose(self, sel, handover: list, direct: list, sc: SceneConfig) -> None:
+        """The tuples of each strategy ranked; with both, the strategy whose best tuple has
+        the shorter estimated cycle time first (joint travel the tie-break), the other's
+        after it (motion's alternatives)."""
+        ranked = [r for r in (self._rank(handover, sc), self._rank(direct, sc)) if r]
+        if len(ranked) == 2:
+            est = [(cycle_estimate(self.ctx.scene.cell, r[0][0]), r[0][1]) for r in ranked]
+            sel.extra["cycle_estimate_s"] = {r[0][0].strategy: e[0] for r, e in
+                                             zip(ranked, est, strict=True)}  # fmt: skip
+            ranked.sort(key=lambda r: (cycle_estimate(self.ctx.scene.cell, r[0][0]), r[0][1]))
+        first = ranked[0]
+        best, travel, comp = first[0]
+        merged = [c for r in ranked for c, _, _ in r]
+        sel.tuples = [c.chosen() for c in merged[:10]]
+        sel.energies = dict(best.terms) | {"travel": travel}
+        sel.composite = comp
+        sel.extra["strategy"] = best.strategy
+
+    def _rank(self, feas: list[Candidate], sc: SceneConfig) -> list[tuple]:
+        """[(candidate, joint travel, composite)] best first (at most 10)."""
+        if not feas:
+            return []
+        travel = np.array([tuple_travel(t) for t in feas])
         conf = np.array([(t.conf[0] + t.conf[1]) / 2 for t in feas])
         comp = sc.w_conf * _norm(conf) + (1 - sc.w_conf) * (1 - _norm(travel))
         if sc.roles == "prefer":
@@ -385,14 +420,59 @@ class SceneSelection(GraspProposals, GraspScreen, Pairing, Reasons):
         # direct places after the others: the motion plans into the place and out of it
         # without the straight approach and retreat
         comp = comp - 2.0 * np.array([t.place.direct for t in feas])
-        order = np.argsort(-comp, kind="stable")
-        best = feas[order[0]]
-        sel.tuples = [feas[k].chosen() for k in order[:10]]
-        sel.energies = dict(best.terms) | {"travel": float(travel[order[0]])}
-        sel.composite = float(comp[order[0]])
+        order = np.argsort(-comp, kind="stable")[:10]
+        return [(feas[k], float(travel[k]), float(comp[k])) for k in order]
 
     def _log_final(self, log, feas) -> None:
         f32 = {k: torch.as_tensor(np.stack([getattr(t, k) for t in feas]), dtype=torch.float32)
                for k in ("pk", "ho", "rg", "pl")}  # fmt: skip
         b = KeyPoseBatch(None, None, f32["pk"], f32["ho"], f32["rg"], f32["pl"])
         log(1, 0, 0, b, None)
+
+
+#: [s] an estimate of one gripper action (close on the object or open to release) for the
+#: cycle-time comparison of strategies; the plan times the real ones
+GRIPPER_ACTION_S = 0.6
+
+
+def tuple_travel(t: Candidate) -> float:
+    """[rad] the joint travel the method's smoothness measures: PK -> HO + RG -> PL of a
+    handover, PK -> PL of a one-arm tuple."""
+    if t.strategy == "direct":
+        return l1(t.q["pk"], t.q["pl"])
+    return l1(t.q["pk"], t.q["ho"]) + l1(t.q["rg"], t.q["pl"])
+
+
+def _move_s(a, b, v, acc) -> float:
+    """[s] rest-to-rest time of the straight joint move a -> b at speeds v and accelerations
+    acc (trapezoidal per joint, the slowest joint)."""
+    d = np.abs(np.asarray(b, float) - np.asarray(a, float))
+    ramp = v * v / acc  # the distance of a full accelerate + decelerate
+    t = np.where(d > ramp, d / v + v / acc, 2.0 * np.sqrt(d / acc))
+    return float(t.max())
+
+
+def cycle_estimate(cell, t: Candidate) -> float:
+    """[s] home to home, from the tuple's configurations: straight rest-to-rest moves at the
+    cell's speeds and accelerations (moves of both arms that the sequence runs together count
+    their slower), approaches and retreats as moves, GRIPPER_ACTION_S per gripper action.
+    A comparison of strategies, not a plan's duration."""
+    from twin.cell import UR12E_VMAX
+
+    v = UR12E_VMAX * (1.0 - cell.velocity_margin) * cell.speed_scale
+    acc = np.asarray(cell.accel_limits, float)
+    q = t.q
+    H, R = t.roles
+
+    def m(a, b):
+        return _move_s(a, b, v, acc)
+
+    place = q.get("place", q["pl"])
+    before_place = q.get("preplace", place)
+    total = m(cell.home(H), q.get("prepick", q["pk"])) + m(q.get("prepick", q["pk"]), q["pk"])
+    if t.strategy == "direct":
+        total += m(q["pk"], before_place) + m(before_place, place) + m(place, cell.home(R))
+        return total + 2 * GRIPPER_ACTION_S
+    total += max(m(q["pk"], q["ho"]), m(cell.home(R), q["prerg"])) + m(q["prerg"], q["rg"])
+    total += max(m(q["ho"], cell.home(H)), m(q["rg"], before_place)) + m(before_place, place)
+    return total + m(place, cell.home(R)) + 4 * GRIPPER_ACTION_S

@@ -78,8 +78,10 @@ class Candidate:
     ok: bool = False  #: every exact check passed
     q: dict = field(default_factory=dict)  #: pose -> (6,): the configurations checked
     terms: dict = field(default_factory=dict)  #: the method's energy terms of this tuple
+    strategy: str = "handover"  #: planner.handoff.STRATEGIES
 
     def chosen(self) -> ChosenTuple:
         """The hand-off to motion."""
         return ChosenTuple(KeyPoses(self.pk, self.ho, self.rg, self.pl), self.roles, self.q,
-                           self.G_pk, self.G_pl, self.conf, self.place.direct)  # fmt: skip
+                           self.G_pk, self.G_pl, self.conf, self.place.direct,
+                           self.strategy)  # fmt: skip

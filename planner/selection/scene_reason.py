@@ -112,3 +112,18 @@ class Reasons:
             + ", ".join(f"{k} {v}" for k, v in stages.items())
             + f" (most at {worst}{': ' + hint if hint else ''})"
         )
+
+    def direct_reason(self, counts: Counter) -> str:
+        """One line for a one-arm selection that found nothing: what removed the candidates,
+        per arm, the largest first."""
+        n = counts["direct_candidates"]
+        parts = [f"{counts['direct_grasp']} of {n} candidates fail the grasp labels",
+                 f"{counts['direct_sdf']} collide with the scene"]  # fmt: skip
+        for arm in ("left", "right"):
+            pre = f"direct_{arm}_"
+            lost = {k.removeprefix(pre): v for k, v in counts.items()
+                    if k.startswith(pre) and k != f"{pre}ok" and v}  # fmt: skip
+            if lost:
+                worst = sorted(lost.items(), key=lambda kv: -kv[1])
+                parts.append(f"{arm} arm: " + ", ".join(f"{k} {v}" for k, v in worst))
+        return "; ".join(parts) + " (ik: no IK solution at the pick or the place for that arm)"
