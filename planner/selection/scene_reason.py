@@ -50,12 +50,25 @@ class Reasons:
             sdf = sum(counts[f"{u}_{k}"] for k in ("sdf", "fingers", "gripper"))
             rest = n - sdf
             ik = min(counts[f"{u}_{a}_ik"] + counts[f"{u}_{a}_{pre}_ik"] for a in arms)
+            # at the grasp itself (the screen's and the exact check's), per arm
+            at = {a: counts[f"{u}_{a}_ik_grasp"] + counts[f"{u}_{a}_{pre}_ik"] for a in arms}
             who = "either arm" if len(arms) > 1 else f"the {arms[0]} arm"
-            if rest > 0 and ik >= rest:
+            if rest > 0 and min(at.values()) >= rest:
                 return (
                     f"the {what} at ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m is out of reach of "
-                    f"{who}: {ik} of {rest} collision-free {u} grasps have no IK solution "
-                    f"({dist:.2f} m from the nearest arm base); move it closer to an arm"
+                    f"{who}: {min(at.values())} of {rest} collision-free {u} grasps have no IK "
+                    f"solution at the grasp ({dist:.2f} m from the nearest arm base); move it "
+                    "closer to an arm"
+                )
+            if rest > 0 and ik >= rest:
+                per = ", ".join(f"{a} arm {rest - at[a]}" for a in arms)
+                back = self.s.motion.pregrasp_offset
+                return (
+                    f"the {what} at ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m is in reach but not "
+                    f"its approach: of {rest} collision-free {u} grasps, {per} reach the grasp "
+                    f"and none its pre-pose {back:.2f} m back along the approach (below the "
+                    f"table or past the arm's reach); grasps from above need room over the "
+                    f"{what}, or try --strategy direct / auto"
                 )
             exact = min(
                 counts[f"{u}_{a}_{pre}_collision"] + counts[f"{u}_{a}_{pre}_pre"] for a in arms

@@ -68,6 +68,8 @@ class GraspScreen:
             sol_pre = f._ik(arm, T_pre[idx])
             reach = sol.ok.any(1) & sol_pre.ok.any(1)
             counts[f"{use}_{arm}_ik"] += int((~reach).sum())
+            # of those: no IK at the grasp itself, or only at its pre-pose (the reason tells)
+            counts[f"{use}_{arm}_ik_grasp"] += int((~sol.ok.any(1)).sum())
             idx, q, ok = idx[reach], sol.q[reach], sol.ok[reach]
             lc = self.link_clearance(arm, q) if len(idx) else np.zeros((0, 8))
             link_ok = ((lc > -sc.screen_tol) & ok).any(1)

@@ -641,3 +641,18 @@ def test_the_reason_of_poor_grasps_counts_each_fault(cup, monkeypatch):
     c.update(pick_left_pk_collision=3, pick_grasp=-38)
     why = ss.reason(None, c, {"pick": ["left"], "place": ["left"]})
     assert "blocked on every side by the object itself" in why and "away from" not in why
+
+
+def test_out_of_reach_only_when_no_arm_reaches_the_grasp_itself(cup):
+    """'Out of reach' is said only when no arm has an IK solution at the grasp; grasps in
+    reach whose pre-poses are not (a flat part approached from the side: its pre-pick under
+    the table) get a line that says so, with the grasps each arm reaches."""
+    ss = SceneSelection(cup)
+    arms = {"pick": ["left", "right"], "place": ["left", "right"]}
+    c = Counter(pick_proposed=384, pick_left_ik=384, pick_right_ik=384, pick_left_ik_grasp=377,
+                pick_right_ik_grasp=378, place_left_ok=2)  # fmt: skip
+    why = ss.reason(None, c, arms)
+    assert "out of reach" not in why and "in reach but not its approach" in why
+    assert "left arm 7, right arm 6 reach the grasp" in why and "\n" not in why
+    c.update(pick_left_ik_grasp=7, pick_right_ik_grasp=6)  # now none reaches the grasp either
+    assert "is out of reach of either arm: 384 of 384" in ss.reason(None, c, arms)
