@@ -25,6 +25,7 @@ from benchmarks import REPO
 from link.resources import SUITE_DIR
 from planner.api import PlanConfig
 from planner.handoff import ChosenTuple
+from planner.metrics import travel_bound
 from planner.motion import MotionError, build_plan
 from planner.motion.timing import jerk_ratio, optimal_duration
 from planner.motion.verify import verify_plan
@@ -43,14 +44,6 @@ def tier_of(task: str) -> str:
         return "builtin"
     parts = p.stem.split("_")
     return parts[1] if len(parts) > 2 else "suite"
-
-
-def travel_bound(plan) -> float:
-    """[rad] the straight joint-space travel between the key configurations that Traj delta
-    connects: PK -> HO of the holding arm plus RG -> PL of the receiving arm."""
-    H, R = plan.roles["holding"], plan.roles["receiving"]
-    kc = plan.key_configs
-    return float(np.abs(kc["ho"][H] - kc["pk"][H]).sum() + np.abs(kc["pl"][R] - kc["rg"][R]).sum())
 
 
 def optimal_dur(plan, vfull, amax) -> float:

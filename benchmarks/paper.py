@@ -32,6 +32,7 @@ from executor.metrics import PLAN_METRICS
 from executor.replay import replay_plan
 from planner.api import CONFIGS as API_CONFIGS
 from planner.api import PlanConfig, Planner
+from planner.metrics import travel_bound
 from planner.motion.verify import verify_plan
 from planner.selection import SamplerConfig
 from twin.files import machine, write_results
@@ -46,17 +47,17 @@ NAN = float("nan")
 
 def parse_config(spec: str) -> PlanConfig:
     """A configuration name, optionally with PlanConfig overrides: "full", "full:k=5",
-    "full:k=5,mcmc=3". The name of a run's row is the whole spec."""
+    "full:k=5,mcmc=3", "scene:strategy=auto". The name of a run's row is the whole spec."""
     mode, _, rest = spec.partition(":")
     kw = {}
     for item in filter(None, rest.split(",")):
         key, _, val = item.partition("=")
-        if key == "ik":
-            kw["ik"] = val
+        if key in ("ik", "strategy"):
+            kw[key] = val
             continue
         if key not in ("k", "mcmc", "pairs"):
             raise ValueError(
-                f"configuration '{spec}': unknown setting '{key}' (k, mcmc, pairs, ik)"
+                f"configuration '{spec}': unknown setting '{key}' (k, mcmc, pairs, ik, strategy)"
             )
         try:
             kw[key] = int(val)
@@ -66,10 +67,9 @@ def parse_config(spec: str) -> PlanConfig:
 
 
 def traj_bound(plan) -> float:
-    """[rad] the straight joint-space travel between the chosen key configurations over the
-    Traj delta segments: holding arm q_PK -> q_HO plus receiving arm q_RG -> q_PL."""
-    H, R, k = plan.roles["holding"], plan.roles["receiving"], plan.key_configs
-    return float(np.abs(k["ho"][H] - k["pk"][H]).sum() + np.abs(k["pl"][R] - k["rg"][R]).sum())
+    """[rad] planner.metrics.travel_bound: the straight joint-space travel between the key
+    configurations over the Traj delta segments."""
+    return travel_bound(plan)
 
 
 def run_one(planner: Planner, twin: Twin, config: str, seed: int, pairs: int | None = None) -> dict:
@@ -98,6 +98,7 @@ def run_one(planner: Planner, twin: Twin, config: str, seed: int, pairs: int | N
     row.update({k: m[k] for k in ("pk_conf", "pl_conf", "pk_ca_pct", "pl_ca_pct", "rg_cost")})
     row.update(
         planned=True,
+        strategy=plan.settings.get("strategy", "handover"),
         traj_delta_rad=m["traj_delta_rad"],
         traj_len_m=m["traj_len_m"],
         dur_s=m["dur_s"],

@@ -313,6 +313,18 @@ def rows_of(runs: list[dict], configs: Iterable[str]) -> list[dict]:
             sub = [r for r in runs if r["config"] == c and r["tier"] == t]
             if sub:
                 rows.append(aggregate(c, sub, tier=t))
+    # a configuration whose plans took more than one strategy: a row per strategy (its planned
+    # runs; Succ and Exec over them) and the share of each in the configuration's row
+    for c in configs:
+        planned = [r for r in runs if r["config"] == c and r["planned"]]
+        strategies = sorted({r.get("strategy", "handover") for r in planned})
+        row = next(r for r in rows if r["name"] == c and "tier" not in r)
+        row["strategy_pct"] = {s: 100.0 * sum(r.get("strategy", "handover") == s for r in planned)
+                               / len(planned) for s in strategies}  # fmt: skip
+        if len(strategies) > 1:
+            for s in strategies:
+                sub = [r for r in planned if r.get("strategy", "handover") == s]
+                rows.append(aggregate(c, sub, tier=f"strategy {s}", strategy=s))
     return rows
 
 

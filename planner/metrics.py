@@ -43,6 +43,16 @@ def holding_intervals(plan: Plan) -> list[tuple[str, int, int]]:
     return out
 
 
+def travel_bound(plan: Plan) -> float:
+    """[rad] the straight joint-space travel (L1) between the key configurations Traj delta
+    connects: PK -> HO of the holding arm plus RG -> PL of the receiving arm (a one-arm
+    plan: PK -> PL): a lower bound of Traj delta's segments."""
+    H, R, k = plan.roles["holding"], plan.roles["receiving"], plan.key_configs
+    if "ho" not in k:
+        return float(np.abs(k["pl"][H] - k["pk"][H]).sum())
+    return float(np.abs(k["ho"][H] - k["pk"][H]).sum() + np.abs(k["pl"][R] - k["rg"][R]).sum())
+
+
 def plan_metrics(plan: Plan, cell: CellConfig) -> dict:
     """traj_delta_rad, traj_len_m, dur_s (the travel of each arm while it holds the object,
     along the planned paths: PK->HO of the holding arm + RG->PL of the receiving arm in a
