@@ -177,10 +177,13 @@ class ZenohLogParser:
         self.names: dict[str, str] = {}  #: Zenoh id -> its certificate's common name
 
     def peer(self, zid_prefix: str) -> str:
+        """A peer as `<first 8 hex of its Zenoh id> (address[, cert name])`. Zenoh's log may
+        print an id without its leading zeros, so ids are compared without them."""
+        short = zid_prefix.lstrip("0")
         for zid, addr in list(self.peers.items()):
-            if zid.startswith(zid_prefix):
+            if zid.lstrip("0").startswith(short):
                 cn = self.names.get(zid)
-                return f"{zid_prefix} ({addr}{', cert ' + cn if cn else ''})"
+                return f"{zid[:8]} ({addr}{', cert ' + cn if cn else ''})"
         return zid_prefix
 
     def line(self, text: str) -> None:

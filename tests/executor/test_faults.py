@@ -42,6 +42,13 @@ N_RAW = 200  #: messages of the hand-built hostile client
 KINDS = ["twin", "bridge"]
 
 
+def _is_peer(line: str, zid: str) -> bool:
+    """The audit line names the peer with this Zenoh id (first 8 hex; Zenoh's log may print
+    an id without its leading zeros, so they are compared without them)."""
+    tok = line.split("peer=", 1)[-1].split(" ", 1)[0]
+    return len(tok) >= 6 and tok.lstrip("0")[:6] == zid.lstrip("0")[:6]
+
+
 def _audit_lines(path: Path, kind: str, want: int | None = None, timeout: float = 5.0):
     """The audit lines of a kind (waits, bounded, until there are `want`)."""
     deadline = time.monotonic() + timeout
@@ -211,6 +218,7 @@ def test_credentials_and_acl_refuse_strangers_and_viewers(cell, tmp_path, kind):
             replies = list(v.session.get("bicell/left/info", timeout=5.0))
             assert replies and replies[0].ok is not None  # a viewer may query
             v.declare_executor()
+            vz = str(v.session.zid())[:8]
             for k in range(1, 200):
                 v.servo("left", 4242, k, s0.t + 0.002 * k, s0.q + np.r_[0.002 * k, 0, 0, 0, 0, 0])
                 time.sleep(0.001)
@@ -222,11 +230,14 @@ def test_credentials_and_acl_refuse_strangers_and_viewers(cell, tmp_path, kind):
                 raw.put("bicell/left/servo", P.encode_servo(sp))
             raw.put("bicell/left/hold", P.encode_hold(0, "hostile"))
             raw.put("bicell/left/gripper", b'{"v": 1, "id": 1, "cmd": "open", "session": 5151}')
-            denied = [
-                x
-                for x in _audit_lines(robot.audit_path, "acl-denied", N_RAW + 3)
-                if f"peer={zid} " in x
-            ]
+            # bounded wait for the robot side's audit to catch up (the final count is read
+            # once it has stopped and flushed: on a loaded machine its log reader may lag)
+            _audit_lines(robot.audit_path, "acl-denied", N_RAW + 3, timeout=15.0)
+            deadline = time.monotonic() + 10.0  # and the viewer's token's line
+            while time.monotonic() < deadline and not any(
+                _is_peer(x, vz) for x in _audit_lines(robot.audit_path, "acl-denied")
+            ):
+                time.sleep(0.1)
             time.sleep(0.3)
             s = v.state("left")
             assert s.received == 0 and s.mode == P.Mode.IDLE and s.session == 0, s
@@ -238,6 +249,7 @@ def test_credentials_and_acl_refuse_strangers_and_viewers(cell, tmp_path, kind):
     finally:
         out = robot.stop()
     assert len(robot.applied_q()) == 0, out
+    denied = [x for x in _audit_lines(robot.audit_path, "acl-denied") if _is_peer(x, zid)]
     assert len(denied) == N_RAW + 2, (len(denied), out)  # every one of them, exactly
     refused = _audit_lines(robot.audit_path, "auth-refused")
     for why in ("no credentials", "unknown user", "wrong password"):
@@ -245,11 +257,11 @@ def test_credentials_and_acl_refuse_strangers_and_viewers(cell, tmp_path, kind):
             why,
             refused,
         )
-    vz = str(v.session.zid())[:8]
-    assert any(f"peer={vz} " in x for x in _audit_lines(robot.audit_path, "acl-denied")), (
-        "the viewer's executor token was not denied"
+    assert any(_is_peer(x, vz) for x in _audit_lines(robot.audit_path, "acl-denied")), (
+        "the viewer's executor token was not denied",
+        _audit_lines(robot.audit_path, "acl-denied")[:3],
     )
-    assert any(f"peer={vz} " in x for x in _audit_lines(robot.audit_path, "connected"))
+    assert any(_is_peer(x, vz) for x in _audit_lines(robot.audit_path, "connected"))
     print(f"{kind}: audit {len(refused)} refused, {len(denied)} denied of the raw client")
 
 
