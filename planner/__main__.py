@@ -70,18 +70,9 @@ def _print(msg: str) -> None:
 
 
 def _write_rrd(path, trace: dict | None, sel) -> None:
-    import rerun as rr
+    from planner.recording import write_selection_rrd
 
-    from planner.recording import log_chosen, log_trace
-
-    rec = rr.RecordingStream("bicompodiff-planner")
-    rec.save(path)
-    if trace:
-        log_trace(rec, trace)
-    if sel is not None and sel.best is not None:
-        log_chosen(rec, sel.best.key_poses.as_dict())
-    rec.flush()
-    rec.disconnect()
+    write_selection_rrd(path, trace, sel)
 
 
 def cmd_select(args) -> int:

@@ -80,3 +80,16 @@ def log_chosen(rec: rr.RecordingStream, key_poses: dict, width: float = 0.08) ->
             rr.Boxes3D(centers=centers, half_sizes=halves, colors=COLORS[k]),
             static=True,
         )
+
+
+def write_selection_rrd(path, trace: dict | None, sel) -> None:
+    """A Rerun file of a selection (`python -m planner select/plan --rrd`): the sampler's
+    candidates per step (trace) and the chosen tuple's poses."""
+    rec = rr.RecordingStream("bicompodiff-planner")
+    rec.save(path)
+    if trace:
+        log_trace(rec, trace)
+    if sel is not None and sel.best is not None:
+        log_chosen(rec, sel.best.key_poses.as_dict())
+    rec.flush()
+    rec.disconnect()

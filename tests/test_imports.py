@@ -17,8 +17,7 @@ Rules (the package on the left never imports those on the right):
   (planner.motion.collision, planner.motion.keyconfig); planner.api, the pipeline, is
   imported by no planner module but the command line (planner/__main__.py);
 - every shipped package: no module of tests/ or benchmarks/, and no edits of the import path;
-- Rerun: imported only by planner/recording.py, executor/recording.py and
-  planner/__main__.py (which opens the stream for `select --rrd`).
+- Rerun: imported only by planner/recording.py and executor/recording.py.
 """
 
 from __future__ import annotations
@@ -57,7 +56,7 @@ PLANNER_RULES = [
 ]
 BRIDGES = ("executor.bridges",)  #: the real-robot bridge package
 #: the only modules that import rerun
-RERUN_MODULES = {"planner.recording", "executor.recording", "planner.__main__"}
+RERUN_MODULES = {"planner.recording", "executor.recording"}
 
 
 def module_name(path: Path) -> str:
