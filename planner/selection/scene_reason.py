@@ -45,31 +45,13 @@ class Reasons:
             if ok:
                 continue
             p = T_obj[:3, 3]
-            dist = min(float(np.linalg.norm(p - self.base_pos[a])) for a in arms)
             grasp = counts[f"{u}_grasp"]
             sdf = sum(counts[f"{u}_{k}"] for k in ("sdf", "fingers", "gripper"))
             rest = n - sdf
             ik = min(counts[f"{u}_{a}_ik"] + counts[f"{u}_{a}_{pre}_ik"] for a in arms)
-            # at the grasp itself (the screen's and the exact check's), per arm
-            at = {a: counts[f"{u}_{a}_ik_grasp"] + counts[f"{u}_{a}_{pre}_ik"] for a in arms}
-            who = "either arm" if len(arms) > 1 else f"the {arms[0]} arm"
-            if rest > 0 and min(at.values()) >= rest:
-                return (
-                    f"the {what} at ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m is out of reach of "
-                    f"{who}: {min(at.values())} of {rest} collision-free {u} grasps have no IK "
-                    f"solution at the grasp ({dist:.2f} m from the nearest arm base); move it "
-                    "closer to an arm"
-                )
-            if rest > 0 and ik >= rest:
-                per = ", ".join(f"{a} arm {rest - at[a]}" for a in arms)
-                back = self.s.motion.pregrasp_offset
-                return (
-                    f"the {what} at ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m is in reach but not "
-                    f"its approach: of {rest} collision-free {u} grasps, {per} reach the grasp "
-                    f"and none its pre-pose {back:.2f} m back along the approach (below the "
-                    f"table or past the arm's reach); grasps from above need room over the "
-                    f"{what}, or try --strategy direct / auto"
-                )
+            why = self._reach_reason(u, what, p, pre, rest, ik, counts, arms)
+            if why:
+                return why
             exact = min(
                 counts[f"{u}_{a}_{pre}_collision"] + counts[f"{u}_{a}_{pre}_pre"] for a in arms
             )
@@ -124,6 +106,31 @@ class Reasons:
             f"none among {sel.n} tuples: picks and places are feasible but "
             + ", ".join(f"{k} {v}" for k, v in stages.items())
             + f" (most at {worst}{': ' + hint if hint else ''})"
+        )
+
+    def _reach_reason(self, u, what, p, pre, rest, ik, counts, arms) -> str | None:
+        """Every collision-free grasp of a use lost to IK: 'out of reach' when no arm reaches
+        the grasp itself, else in reach but not the pre-pose; None otherwise."""
+        if rest <= 0 or ik < rest:
+            return None
+        # at the grasp itself (the screen's and the exact check's), per arm
+        at = {a: counts[f"{u}_{a}_ik_grasp"] + counts[f"{u}_{a}_{pre}_ik"] for a in arms}
+        where = f"the {what} at ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m"
+        if min(at.values()) >= rest:
+            who = "either arm" if len(arms) > 1 else f"the {arms[0]} arm"
+            dist = min(float(np.linalg.norm(p - self.base_pos[a])) for a in arms)
+            return (
+                f"{where} is out of reach of {who}: {min(at.values())} of {rest} collision-free "
+                f"{u} grasps have no IK solution at the grasp ({dist:.2f} m from the nearest "
+                "arm base); move it closer to an arm"
+            )
+        per = ", ".join(f"{a} arm {rest - at[a]}" for a in arms)
+        back = self.s.motion.pregrasp_offset
+        return (
+            f"{where} is in reach but not its approach: of {rest} collision-free {u} grasps, "
+            f"{per} reach the grasp and none its pre-pose {back:.2f} m back along the approach "
+            f"(below the table or past the arm's reach); grasps from above need room over the "
+            f"{what}, or try --strategy direct / auto"
         )
 
     def direct_reason(self, counts: Counter) -> str:
