@@ -246,7 +246,7 @@ def execute(plan: Plan, link: RobotLink, cfg: ExecConfig | None = None, recorder
             res.ok, res.reason = True, "completed"
         except Abort as e:
             res.abort_wall = time.time()
-            res.reason = str(e)
+            res.reason = str(e) + st.machine_note()
             res.abort_phase = plan.phases[st.phase_i].name if plan.phases else ""
         except KeyboardInterrupt:
             res.abort_wall = time.time()

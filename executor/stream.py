@@ -19,6 +19,7 @@ sends the final hold setpoint (END) and leaves realtime mode.
 from __future__ import annotations
 
 import gc
+import os
 import time
 from dataclasses import dataclass
 
@@ -61,6 +62,24 @@ class ExecConfig:
 
 class Abort(Exception):
     """Execution stopped; str() is the one-line reason."""
+
+
+#: [ms/s] CPU time the hypervisor took (/proc/stat steal) above which a realtime abort is
+#: said to have the machine as a likely cause
+STEAL_BUSY_MS_PER_S = 50.0
+
+
+def read_steal_s() -> float | None:
+    """[s] CPU time the hypervisor has taken from this machine's CPUs since boot (the `steal`
+    column of /proc/stat's first line, all CPUs), or None where there is none."""
+    try:
+        with open("/proc/stat") as f:
+            cols = f.readline().split()
+    except OSError:
+        return None
+    if len(cols) < 9 or cols[0] != "cpu":
+        return None
+    return int(cols[8]) / os.sysconf("SC_CLK_TCK")
 
 
 class Series:
@@ -128,8 +147,11 @@ class Stream:
         n_ticks: int = 0,
         clock=time.monotonic,
         sleep=None,
+        steal=read_steal_s,
     ):
         self.link, self.cfg = link, cfg
+        self.steal = steal  #: () -> CPU seconds the hypervisor took so far (or None)
+        self._steal0, self._wall0 = steal(), clock()
         self.lockstep = lockstep
         self.clock = clock  #: the link's arrival times (state_wall) are on this clock
         self.sleep = sleep  #: the realtime Pacer's sleep (None: time.sleep)
@@ -185,6 +207,27 @@ class Stream:
         pause of a few ms costs nothing (between phases, after a move)."""
         if self._rt is not None:
             gc.collect(1)
+
+    def machine_note(self) -> str:
+        """Realtime: when this machine rather than the plan may have ended the stream (this
+        loop woke more than STALL_S late, or the hypervisor took more than
+        STEAL_BUSY_MS_PER_S of CPU since the stream started), a note to append to the abort's
+        line; else (and in lockstep) ""."""
+        if self.lockstep:
+            return ""
+        late = self.lateness.values()
+        max_late = float(late.max()) if len(late) else 0.0
+        steal1, wall = self.steal(), self.clock() - self._wall0
+        rate = None
+        if steal1 is not None and self._steal0 is not None and wall > 0:
+            rate = 1000.0 * (steal1 - self._steal0) / wall
+        if max_late <= STALL_S and (rate is None or rate <= STEAL_BUSY_MS_PER_S):
+            return ""
+        took = "" if rate is None else f", the hypervisor took {rate:.0f} ms/s of its CPU"
+        return (
+            f" (this machine was busy: the stream woke up to {max_late * 1000:.0f} ms late{took}; "
+            "FAST=1 or --lockstep streams in lockstep, which load cannot break)"
+        )
 
     # --- checks -----------------------------------------------------------------------------
     def _receive_after_stall(self, L, now: float) -> float:
