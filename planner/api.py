@@ -30,7 +30,7 @@ from planner.handoff import ChosenTuple, MotionConfig
 from planner.motion import MotionError, MotionResult, SequencePlanner, build_plan
 from planner.plan import Plan, write_plan
 from planner.selection.result import Selection
-from planner.selection.sampler import CONFIGS, SamplerConfig, default_attempts
+from planner.selection.sampler import CONFIGS, SamplerConfig, check_strategy, default_attempts
 
 EXIT_OK, EXIT_MOTION, EXIT_INFEASIBLE = 0, 3, 4
 IK_CHOICES = ("subnet", "analytic_fd")
@@ -67,14 +67,7 @@ class PlanConfig:
     strategy: str = "handover"
 
     def __post_init__(self):
-        from planner.selection.sampler import SCENE_STRATEGIES
-
-        if self.strategy not in SCENE_STRATEGIES:
-            raise ValueError(f"strategy must be one of {', '.join(SCENE_STRATEGIES)}, "
-                             f"got '{self.strategy}'")  # fmt: skip
-        if self.strategy != "handover" and self.mode != "scene":
-            raise ValueError(f"strategy '{self.strategy}' needs mode scene (mode {self.mode} "
-                             "always hands over)")  # fmt: skip
+        check_strategy(self.mode, self.strategy)
         if self.mode not in CONFIGS:
             raise ValueError(f"mode must be one of {', '.join(CONFIGS)}, got '{self.mode}'")
         if self.ik not in IK_CHOICES:

@@ -35,6 +35,15 @@ BASELINE = "reorientbot"  #: the adapted ReorientBot baseline (planner.selection
 CONFIGS = (*SELECTION_MODES, BASELINE)  #: every configuration a selection can run
 
 
+def check_strategy(mode: str, strategy: str) -> None:
+    """ValueError (one line) unless `mode` can plan with `strategy` (only `scene` can do
+    anything but hand over)."""
+    if strategy not in SCENE_STRATEGIES:
+        raise ValueError(f"strategy must be one of {', '.join(SCENE_STRATEGIES)}, got '{strategy}'")
+    if strategy != "handover" and mode != SCENE:
+        raise ValueError(f"strategy '{strategy}' needs mode scene (mode {mode} always hands over)")
+
+
 def default_attempts(mode: str) -> int:
     """Seeds tried by default until a tuple is feasible and planned: 1 for `scene` (it
     samples further batches itself, in its budget), 4 for the others."""
