@@ -66,12 +66,6 @@ def parse_config(spec: str) -> PlanConfig:
     return PlanConfig(mode=mode, attempts=1, alternatives=0, trace=False, **kw)
 
 
-def traj_bound(plan) -> float:
-    """[rad] planner.metrics.travel_bound: the straight joint-space travel between the key
-    configurations over the Traj delta segments."""
-    return travel_bound(plan)
-
-
 def run_one(planner: Planner, twin: Twin, config: str, seed: int, pairs: int | None = None) -> dict:
     """One end-to-end run -> a row of per-run metrics (NaN where no plan came out): the
     planning API with one seed and the chosen tuple only (a motion failure counts against
@@ -104,7 +98,7 @@ def run_one(planner: Planner, twin: Twin, config: str, seed: int, pairs: int | N
         dur_s=m["dur_s"],
         motion_time_s=res.motion_time_s,
     )
-    bound = traj_bound(plan)
+    bound = travel_bound(plan)
     row.update(traj_bound_rad=bound, traj_bound_ratio=m["traj_delta_rad"] / max(bound, 1e-9))
     v = verify_plan(plan, planner.scene)
     row["succ_pct"] = 100.0 if v.ok else 0.0

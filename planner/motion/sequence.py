@@ -300,24 +300,45 @@ class SequencePlanner(Segments):
         keys["ho"], keys["rg"] = {H: self.q[H].copy()}, {R: self.q[R].copy()}
         self.retreat(H, key.ho, pp["ho_retreat"], f"{H} retreat")
 
+    def _place_ways(self, arm: str, pp: dict, straight_name: str) -> tuple:
+        """How arm gets to the place, from its configurations (the tuple's, refined): (q at
+        the place or None, the straight timed move there when free (MotionConfig.direct) or
+        None, q at the pre-place when that straight move is not free, else None). Checked with
+        the other arm where it is now."""
+        q_ref = self.chosen.q.get("pl")
+        q_place = self._config("place", pp["place"], "place", q_ref=q_ref, required=False)
+        to_pl = None
+        if self.cfg.direct and q_place is not None:
+            to_pl = self.straight(arm, q_place, straight_name)
+        q_prepl = None
+        if to_pl is None:
+            q_prepl = self._config("preplace", pp["preplace"], "pre-place", q_ref=q_ref,
+                                   required=q_place is None)  # fmt: skip
+        return q_place, to_pl, q_prepl
+
+    def _approach_place(self, arm: str, pp: dict, q_place, q_prepl, keys: dict) -> None:
+        """From the pre-place, the approach to the place; none (recorded) where there is no
+        free pre-place and the move went into the place itself."""
+        if q_prepl is not None:
+            keys["preplace"] = {arm: q_prepl}
+            self.cartesian(arm, pp["preplace"], pp["place"], "approach", f"{arm} approach place",
+                           q_end=q_place)  # fmt: skip
+        else:
+            self._fallback("preplace", "no free pre-place: a planned move into the place")
+        keys["pl"] = {arm: self.q[arm].copy()}
+
     def _transfer(self, key: KeyPoses, pp: dict, keys: dict) -> None:
         """One arm from the pick to the place (the other stays home): the straight joint move
         when free, else off the support (a short lift that frees the move, the full lift, or
         extracted along the approach) and a free move to the pre-place, then the approach; a
         planned move into the place itself where no pre-place is free (recorded)."""
         A, c = self.H, self.cfg
-        q_ref = self.chosen.q.get("pl")
-        q_place = self._config("place", pp["place"], "place", q_ref=q_ref, required=False)
-        to_pl = None
-        if c.direct and q_place is not None:
-            to_pl = self.straight(A, q_place, f"{A} pick -> place")
+        q_place, to_pl, q_prepl = self._place_ways(A, pp, f"{A} pick -> place")
         if to_pl is not None:
             self.planners[f"{A} pick -> place"] = "straight (direct)"
             self._add_motion("move", f"{A} pick -> place", {A: to_pl})
             keys["pl"] = {A: self.q[A].copy()}
             return
-        q_prepl = self._config("preplace", pp["preplace"], "pre-place", q_ref=q_ref,
-                               required=q_place is None)  # fmt: skip
         goal, dest = (q_prepl, "pre-place") if q_prepl is not None else (q_place, "place")
         first = self._short_lift(A, key.pk, goal, c.lift_heights, dest)
         if first is None:  # the full lift, else extracted along the approach (a ceiling)
@@ -325,42 +346,26 @@ class SequencePlanner(Segments):
         _, g, name = first
         tr = g if isinstance(g, Trajectory) else self.move(A, g, name)
         self._add_motion("move", name, {A: tr})
-        if q_prepl is not None:
-            keys["preplace"] = {A: q_prepl}
-            self.cartesian(A, pp["preplace"], pp["place"], "approach", f"{A} approach place",
-                           q_end=q_place)  # fmt: skip
-        else:
-            self._fallback("preplace", "no free pre-place: a planned move into the place")
-        keys["pl"] = {A: self.q[A].copy()}
+        self._approach_place(A, pp, q_place, q_prepl, keys)
 
     def _place(self, key: KeyPoses, pp: dict, keys: dict) -> None:
         """H home while R goes to the place: directly when that straight move is free, else
         via the pre-place and the approach, else a planned move into the place itself. The
         place and pre-place configurations are taken with H at home (where it will be: at its
         retreat pose it can block them), as the filter checks them."""
-        H, R, c = self.H, self.R, self.cfg
+        H, R = self.H, self.R
         home_H = self.scene.cell.home(H)
-        q_ref = self.chosen.q.get("pl")
         with self.arms_at({H: home_H}):
-            q_place = self._config("place", pp["place"], "place", q_ref=q_ref, required=False)
-            to_pl = None
-            if c.direct and q_place is not None:
-                to_pl = self.straight(R, q_place, f"{R} regrasp -> place")
-            q_prepl = None
-            if to_pl is None:
-                q_prepl = self._config("preplace", pp["preplace"], "pre-place", q_ref=q_ref,
-                                       required=q_place is None)  # fmt: skip
+            q_place, to_pl, q_prepl = self._place_ways(R, pp, f"{R} regrasp -> place")
         home = (H, home_H, f"{H} -> home")
         if to_pl is not None:
             self.planners[f"{R} regrasp -> place"] = "straight (direct)"
             self.parallel(home, (R, to_pl, f"{R} regrasp -> place"), f"{H} home, {R} to place")
-        elif q_prepl is not None:
-            keys["preplace"] = {R: q_prepl}
+            keys["pl"] = {R: self.q[R].copy()}
+            return
+        if q_prepl is not None:
             self.parallel(home, (R, q_prepl, f"{R} regrasp -> pre-place"),
                           f"{H} home, {R} to pre-place")  # fmt: skip
-            self.cartesian(R, pp["preplace"], pp["place"], "approach", f"{R} approach place",
-                           q_end=q_place)  # fmt: skip
         else:
-            self._fallback("preplace", "no free pre-place: a planned move into the place")
             self.parallel(home, (R, q_place, f"{R} regrasp -> place"), f"{H} home, {R} to place")
-        keys["pl"] = {R: self.q[R].copy()}
+        self._approach_place(R, pp, q_place, q_prepl, keys)

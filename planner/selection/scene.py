@@ -396,10 +396,9 @@ class SceneSelection(GraspProposals, GraspScreen, Pairing, Reasons, OneArm):
         after it (motion's alternatives)."""
         ranked = [r for r in (self._rank(handover, sc), self._rank(direct, sc)) if r]
         if len(ranked) == 2:
-            est = [(cycle_estimate(self.ctx.scene.cell, r[0][0]), r[0][1]) for r in ranked]
-            sel.extra["cycle_estimate_s"] = {r[0][0].strategy: e[0] for r, e in
-                                             zip(ranked, est, strict=True)}  # fmt: skip
-            ranked.sort(key=lambda r: (cycle_estimate(self.ctx.scene.cell, r[0][0]), r[0][1]))
+            est = {r[0][0].strategy: cycle_estimate(self.ctx.scene.cell, r[0][0]) for r in ranked}
+            sel.extra["cycle_estimate_s"] = est
+            ranked.sort(key=lambda r: (est[r[0][0].strategy], r[0][1]))
         first = ranked[0]
         best, travel, comp = first[0]
         merged = [c for r in ranked for c, _, _ in r]

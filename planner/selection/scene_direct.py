@@ -34,7 +34,7 @@ def _nearest_pair_l1(sa, sb) -> np.ndarray:
 class OneArm:
     """Tuples in which one arm does the whole task (strategy `direct`)."""
 
-    def direct_grasps(self, st, sc, seed: int) -> np.ndarray:
+    def direct_grasps(self, st, sc, seed: int, max_tilt_deg: float) -> np.ndarray:
         """Object-frame grasps (n, 4, 4) to try one-handed: the selection's feasible picks and
         places, then antipodal candidates, all passing every grasp label and the tilt."""
         from planner.grasp.labels import antipodal_candidates
@@ -47,15 +47,14 @@ class OneArm:
         G, _ = self.centre(G)
         lab = self.s.labeler.label(G)
         tilt = np.degrees(np.arccos(np.clip(lab.cos_cone, -1.0, 1.0)))
-        good = (lab.reason == 0) & (tilt <= self.max_tilt)
+        good = (lab.reason == 0) & (tilt <= max_tilt_deg)
         st.counts["direct_candidates"] += len(G)
         st.counts["direct_grasp"] += int((~good).sum())
         return G[good]
 
     def direct_tuples(self, cfg, sc, st) -> list[Candidate]:
         """The exact-feasible one-arm tuples (at most sc.keep per arm), best travel first."""
-        self.max_tilt = cfg.max_pad_tilt_deg
-        G = self.direct_grasps(st, sc, cfg.seed)
+        G = self.direct_grasps(st, sc, cfg.seed, cfg.max_pad_tilt_deg)
         f, counts, out = self.s.filter, st.counts, []
         if not len(G):
             return out
