@@ -270,10 +270,7 @@ class Planner:
         (cfg.n_attempts) when none does."""
         cfg = cfg or PlanConfig()
         log = log or _quiet
-        if cfg.threads:
-            import torch
-
-            torch.set_num_threads(cfg.threads)
+        _set_threads(cfg)
         self.use_motion(cfg.motion)
         t_call = time.perf_counter()
         attempts: list[Attempt] = []
@@ -319,6 +316,13 @@ class Planner:
         return plan
 
 
+def _set_threads(cfg: PlanConfig) -> None:
+    if cfg.threads:
+        import torch
+
+        torch.set_num_threads(cfg.threads)
+
+
 def plan(task, cfg: PlanConfig | None = None, log: Log | None = None) -> PlanResult:
     """Plan `task` (a built-in name or a task file path) end to end. Raises TaskError or
     CellConfigError (one line) for bad input; planning failures are in the result."""
@@ -331,10 +335,7 @@ def select(task, cfg: PlanConfig | None = None, log: Log | None = None, planner=
     (Selection, trace arrays or None, [Attempt])."""
     cfg = cfg or PlanConfig()
     log = log or _quiet
-    if cfg.threads:
-        import torch
-
-        torch.set_num_threads(cfg.threads)
+    _set_threads(cfg)
     planner = planner or Planner(task, cfg.motion)
     attempts, sel, trace = [], None, None
     for a in range(cfg.n_attempts):

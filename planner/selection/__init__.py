@@ -18,7 +18,7 @@ from planner.selection.sampler import (
     SceneConfig,
     default_attempts,
 )
-from planner.selection.select import Selector, select
+from planner.selection.select import Selector
 
 __all__ = [
     "BASELINE",
@@ -34,5 +34,4 @@ __all__ = [
     "SamplerConfig",
     "Selection",
     "Selector",
-    "select",
 ]

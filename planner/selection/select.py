@@ -5,7 +5,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import torch
 
 from planner.handoff import ChosenTuple, KeyPoses, MotionConfig, Roles
 from planner.kinematics.pose import orthonormal
@@ -181,10 +180,3 @@ class Selector:
         sel.timings = {"context_s": self.context_s, "sample_s": t1 - t0, "filter_s": t2 - t1,
                        "rank_s": t3 - t2, "total_s": t3 - t0}  # fmt: skip
         return sel
-
-
-def select(task, cfg: SamplerConfig | None = None, threads: int | None = None, log=None):
-    """One-shot selection for a task name or path."""
-    if threads:
-        torch.set_num_threads(threads)
-    return Selector(task).select(cfg or SamplerConfig(), log=log)
