@@ -421,7 +421,13 @@ def test_executor_killed_or_frozen_mid_trajectory_holds_in_time(
         out = robot.stop()
     assert [f"peer=session {sid} " in x and cause in x for x in holds] == [True], (holds, out)
     t_applied = robot.applied_times()
-    assert len(t_applied) > 300, out
+    # the robot side was past setpoint 300 when the signal came (the wait above): the twin
+    # logs the seq of each applied setpoint (a backlog drained under load skips some, which
+    # are then not applied, so their count can be lower); the bridge's fake logs servoJ calls
+    if kind == "twin":
+        assert max(x["seq"] for x in robot.applied()) > 300, out
+    else:
+        assert len(t_applied) > 300, out
     after = t_applied[t_applied > t + dt + 0.05]
     assert not len(after), f"{len(after)} setpoints applied after the hold"
     if kind == "twin":
