@@ -97,10 +97,12 @@ SEED ?= 0
 # a set drawn by other code gets another folder, so the journal never mixes two sets' runs
 RANDOM_HASH = $(shell MUJOCO_GL=egl $(PY) -c 'from twin.suite.randomset import generator_hash as h; print(h())')
 RANDOM_DIR = runs/random_tasks/seed$(SEED)-$(RANDOM_HASH)
+# the project's configuration: the strategy chosen per task, up to 3 tuples rehearsed in physics
+RANDOM_CONFIGS ?= scene:strategy=auto,rehearse=3
 .PHONY: bench-random
-bench-random: $(STAMP) ## scene over N=200 random tasks of SEED=0 (runs/random_tasks), resumable, rows per family and tier -> results/bench_random.*
+bench-random: $(STAMP) ## RANDOM_CONFIGS over N=200 random tasks of SEED=0 (runs/random_tasks), resumable, rows per family and tier -> results/bench_random.*
 	$(PY) -m twin.suite random --seed $(SEED) --n $(N) --out $(RANDOM_DIR) --reuse
-	$(PY) -m benchmarks.suite --suite $(RANDOM_DIR) --configs scene --group-by family --out results/bench_random $(BENCH_ARGS)
+	$(PY) -m benchmarks.suite --suite $(RANDOM_DIR) --configs $(RANDOM_CONFIGS) --group-by family --out results/bench_random $(BENCH_ARGS)
 
 calibration-bench: $(STAMP) ## registration and servo identification on the twin -> results/calibration_bench.*
 	$(PY) -m benchmarks.calib
