@@ -51,23 +51,39 @@ def parse_config(spec: str) -> PlanConfig:
     "full:k=5,mcmc=3", "scene:strategy=auto", "scene:rehearse=3" (a physics rehearsal of up
     to 3 planned tuples; off unless named). The name of a run's row is the whole spec."""
     mode, _, rest = spec.partition(":")
-    kw = {}
+    kw, scene_kw = {}, {}
     for item in filter(None, rest.split(",")):
         key, _, val = item.partition("=")
         if key in ("ik", "strategy"):
             kw[key] = val
             continue
+        if key in SCENE_SETTINGS:
+            if mode != "scene":
+                raise ValueError(f"configuration '{spec}': {key} is a setting of the scene mode")
+            try:
+                scene_kw[key] = float(val)
+            except ValueError:
+                raise ValueError(f"configuration '{spec}': {key} must be a number") from None
+            continue
         if key not in ("k", "mcmc", "pairs", "rehearse"):
             raise ValueError(
                 f"configuration '{spec}': unknown setting '{key}' (k, mcmc, pairs, ik, strategy, "
-                "rehearse)"
+                f"rehearse, {', '.join(SCENE_SETTINGS)})"
             )
         try:
             kw[key] = int(val)
         except ValueError:
             raise ValueError(f"configuration '{spec}': {key} must be an integer") from None
     kw.setdefault("rehearse", 0)
-    return PlanConfig(mode=mode, attempts=1, alternatives=0, trace=False, **kw)
+    cfg = PlanConfig(mode=mode, attempts=1, alternatives=0, trace=False, **kw)
+    if scene_kw:
+        sc = cfg.sampler_config(cfg.seed)
+        cfg = replace(cfg, sampler=replace(sc, scene=replace(sc.scene, **scene_kw)))
+    return cfg
+
+
+#: the scene mode's ranking settings a configuration may name (SceneConfig fields)
+SCENE_SETTINGS = ("w_stability", "stability_margin", "w_conf")
 
 
 def run_one(planner: Planner, twin: Twin, config: str, seed: int, pairs: int | None = None) -> dict:

@@ -55,11 +55,22 @@ def mean_ci(v) -> list[float]:
     return [float(v.mean() - h), float(v.mean() + h)]
 
 
+def row_name(mode: str, tier: str) -> str:
+    """A row's name, one per (mode, task group): `full / built-in`, `scene / suite hard`."""
+    return f"{mode} / {'built-in' if tier in ('builtin', 'built-in') else 'suite ' + tier}"
+
+
 def summarize(name: str, rs: list[dict], tier: str | None = None) -> dict:
+    """The row of one mode's runs (`name` its mode) on the built-in tasks (tier None) or
+    one suite tier: named by both (row_name), with `mode`, `tier` and `set` apart too, and
+    the machine's load and stolen CPU over its runs (medians)."""
     t = np.array([r["time_s"] for r in rs])
     found = int(sum(r["feasible"] for r in rs))
     row = {
-        "name": name,
+        "name": row_name(name, tier or "builtin"),
+        "mode": name,
+        "tier": tier or "built-in",
+        "set": "built-in" if tier is None else "suite",
         "time_s": float(np.median(t)),
         "time_p95_s": float(np.percentile(t, 95)),
         "sample_s": float(np.median([r.get("sample_s", r["time_s"]) for r in rs])),
@@ -70,10 +81,36 @@ def summarize(name: str, rs: list[dict], tier: str | None = None) -> dict:
         "feasible_pct": 100.0 * found / len(rs),
         "feasible_ci95": wilson(found, len(rs)),
         "runs": len(rs),
+        "load_avg": _median_of(rs, "load_avg"),
+        "steal_ms_per_s": _median_of(rs, "steal_ms_per_s"),
     }
-    if tier is not None:
-        row["tier"] = tier
     return row
+
+
+def _median_of(rs: list[dict], key: str) -> float:
+    v = [r[key] for r in rs if r.get(key) is not None]
+    return float(np.median(v)) if v else float("nan")
+
+
+class LoadMeter:
+    """The 1-minute load average at the end of a measurement and the CPU time the
+    hypervisor took during it (/proc/stat steal) [ms per s of wall time]."""
+
+    def __init__(self, clock=None):
+        import time
+
+        from executor.stream import read_steal_s
+
+        self.read, self.clock = read_steal_s, clock or time.monotonic
+        self.s0, self.t0 = self.read(), self.clock()
+
+    def done(self) -> dict:
+        import os
+
+        s1, dt = self.read(), self.clock() - self.t0
+        steal = (None if s1 is None or self.s0 is None or dt <= 0
+                 else 1000.0 * (s1 - self.s0) / dt)  # fmt: skip
+        return {"load_avg": os.getloadavg()[0], "steal_ms_per_s": steal}
 
 
 def main(argv=None) -> int:
@@ -129,7 +166,9 @@ def main(argv=None) -> int:
         for seed in range(seeds):
             for mode in modes:
                 cfg = PlanConfig(mode=mode, pairs=args.pairs, trace=False, threads=None)
+                meter = LoadMeter()
                 s, _ = planner.select(cfg, seed)
+                load = meter.done()
                 row = {
                     "task": name,
                     "tier": tier,
@@ -145,6 +184,7 @@ def main(argv=None) -> int:
                     "feasible": bool(s.feasible),
                     "roles": list(s.best.roles) if s.best else [],
                     "note": s.reason,
+                    **load,
                 }
                 runs.append(row)
                 if mode not in modes_seen:
@@ -157,7 +197,9 @@ def main(argv=None) -> int:
                 )
             if tier == "builtin" and not args.no_baseline and seed < 2:
                 cfg = PlanConfig(mode="reorientbot", trace=False, threads=None)
+                meter = LoadMeter()
                 b, _ = planner.select(cfg, seed)
+                load = meter.done()
                 runs.append(
                     {
                         "task": name,
@@ -171,6 +213,7 @@ def main(argv=None) -> int:
                         "n": b.n,
                         "feasible": bool(b.feasible),
                         "ik_feasible": b.extra["ik_feasible"],
+                        **load,
                     }
                 )
                 if "reorientbot" not in modes_seen:
@@ -232,7 +275,10 @@ def _write(args, runs: list[dict], modes: list[str]) -> None:
             else ""
         )
         + f"; k = 3, M = 5, N = {args.pairs}, torch threads {args.threads}, on a shared "
-        "2-core machine (timings are noisy: other jobs ran at the same time). Time: wall time "
+        "2-core machine (timings are noisy: load is the 1-minute load average after each "
+        "selection, steal the CPU time the hypervisor took during it, both medians over the "
+        "row's runs). A row is named by its mode and its tasks: the built-in tasks or a "
+        "suite tier. Time: wall time "
         "of one selection (median, p95). Smooth: mean wrapped-L1 smoothness cost [rad] of the "
         "final candidates (chosen tuple in brackets). CF: mean collision-free tuples (95 % "
         "interval of the mean); for `scene` the tuples it built and checked (up to N per "
@@ -242,16 +288,17 @@ def _write(args, runs: list[dict], modes: list[str]) -> None:
         "chosen combination's total L1 joint displacement; it ignores dual-arm collisions "
         "and the held object, as in the paper.",
         "",
-        "| tier | mode | time [s] | p95 [s] | smooth [rad] | CF | CF 95 % | feasible [%] "
-        "| feasible 95 % | runs |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| row | time [s] | p95 [s] | smooth [rad] | CF | CF 95 % | feasible [%] "
+        "| feasible 95 % | runs | load | steal [ms/s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         md.append(
-            f"| {r.get('tier', 'built-in')} | {r['name']} | {r['time_s']:.2f} | "
+            f"| {r['name']} | {r['time_s']:.2f} | "
             f"{r['time_p95_s']:.2f} | {r['smooth_cost']:.2f} ({r['smooth_cost_chosen']:.2f}) | "
             f"{r['cf']:.1f} | {ci(r['cf_ci95'], '{:.1f}')} | {r['feasible_pct']:.0f} | "
-            f"{ci(r['feasible_ci95'])} | {r['runs']} |"
+            f"{ci(r['feasible_ci95'])} | {r['runs']} | {r.get('load_avg', float('nan')):.1f} | "
+            f"{r.get('steal_ms_per_s', float('nan')):.0f} |"
         )
     md += ["", "Per built-in task (mean over seeds):", "", "| task | mode | smooth [rad] | CF | "
            "feasible |", "|---|---|---|---|---|"]  # fmt: skip

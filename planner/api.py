@@ -280,8 +280,11 @@ class Planner:
         elif sel.best is not None:
             e, c = sel.energies, sel.confidence
             terms = ", ".join(f"{k} {e[k]:.3f}" for k in ("smooth", "regrasp", "travel") if k in e)
+            g = sel.extra.get("grip") or {}
+            grip = (f", grip torque margin {g['torque']:.1f}, pad contact "
+                    f"{100 * g['contact_area']:.0f} %" if g else "")  # fmt: skip
             log(f"[select] chosen: {sel.best.strategy}, {terms}, conf PK {c['pk']:.2f} PL "
-                f"{c['pl']:.2f}")  # fmt: skip
+                f"{c['pl']:.2f}{grip}")  # fmt: skip
         return sel, arrays
 
     def plan_tuple(self, chosen: ChosenTuple) -> MotionResult:

@@ -54,6 +54,12 @@ class GraspLabels:
     #: [m] where the middle between the two contacts lies along the closing axis: closing
     #: pushes the object by this much (the grasp moved by it along x closes without a push)
     centre_offset: np.ndarray
+    #: [m] (G, 3) the contact patches' centroid in the grasp frame (both pads' mean; the pad
+    #: centre where no line touches), where the closing axis holds the object
+    patch_centre: np.ndarray
+    #: [m] min over pads of the patch lines' mean distance from their pad's centroid: the
+    #: lever the pads' friction resists a turn about the closing axis with (0: one point)
+    patch_lever: np.ndarray
 
 
 def _pad_lines(cfg: LabelConfig) -> np.ndarray:
@@ -64,6 +70,21 @@ def _pad_lines(cfg: LabelConfig) -> np.ndarray:
     zs = g.pad_center_z + hz * np.linspace(-0.95, 0.95, cfg.n_z)
     yy, zz = np.meshgrid(ys, zs, indexing="ij")
     return np.stack([np.zeros(yy.size), yy.ravel(), zz.ravel()], axis=1)
+
+
+def _patch_geometry(lines: np.ndarray, *patches: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(G, 3) centroid of the pads' contact lines (grasp frame; mean over pads) and (G,) min
+    over pads of the lines' mean distance from their pad's centroid, from (G, L) patches."""
+    yz = lines[:, 1:]  # (L, 2)
+    cents, levers = [], []
+    for p in patches:
+        n = p.sum(1, keepdims=True)
+        c = np.where(n > 0, p @ yz / np.maximum(n, 1), yz.mean(0))  # (G, 2)
+        r = np.linalg.norm(yz[None] - c[:, None], axis=-1)  # (G, L)
+        levers.append(np.where(n[:, 0] > 0, (p * r).sum(1) / np.maximum(n[:, 0], 1), 0.0))
+        cents.append(c)
+    c = np.mean(cents, axis=0)
+    return np.concatenate([np.zeros((len(c), 1)), c], axis=1), np.minimum.reduce(levers)
 
 
 def line_intervals(
@@ -201,6 +222,7 @@ class GraspLabeler:
         patch_r = (occ & near_r[:, None]).any(-1)  # (G,L)
         patch_l = (occ & near_l[:, None]).any(-1)
         ca = np.minimum(patch_r.mean(1), patch_l.mean(1))
+        centre, lever = _patch_geometry(self.lines, patch_r, patch_l)
         An = self.A  # (K,F,3)
         kk = np.arange(An.shape[0])[None, None]
         n_out = An[kk, fo]  # (G,L,K,3) exit-face normals
@@ -224,6 +246,8 @@ class GraspLabeler:
             "contact_area": ca,
             "cos_cone": cos_cone,
             "centre_offset": (x_r + x_l) / 2,
+            "patch_centre": centre,
+            "patch_lever": lever,
         }
 
     # -- exact collision (MuJoCo) --------------------------------------------------------

@@ -112,6 +112,13 @@ class SceneConfig:
     #: 0): the survivors' confidences are all 0.97-1.0, so confidence only breaks ties; 0.4
     #: -> 0.1 with 12 handover candidates lowers the chosen travel 6.14 -> 5.4 rad (-12 %)
     w_conf: float = 0.1
+    #: ranking: minus w_stability x a penalty rising from 0 at a grip torque margin of
+    #: `stability_margin` to 1 at none (planner.selection.stability: the pads' friction
+    #: against the turn about the closing axis under gravity and the planned acceleration,
+    #: the smallest over the grasps a tuple carries the object in). Off by default: measured
+    #: on the suite (docs/stability.md) it changed no execution outcome
+    w_stability: float = 0.0
+    stability_margin: float = 3.0
     noise_scale: float = 0.7  #: reverse-step noise of the proposals (the prior's default)
     refine_steps: int = 2  #: final t = 1 steps of the proposals
     #: gradient step on the clean prediction's screen energy (0: resampling only; measured:
@@ -168,6 +175,8 @@ class SceneConfig:
             )
         if not 0.0 <= self.w_conf <= 1.0 or self.starved_boost < 1:
             raise ValueError("0 <= w_conf <= 1 and starved_boost >= 1 are required")
+        if self.w_stability < 0 or self.stability_margin <= 0:
+            raise ValueError("w_stability >= 0 and stability_margin > 0 are required")
 
 
 @dataclass(frozen=True)

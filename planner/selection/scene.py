@@ -67,6 +67,7 @@ from planner.selection.scene_placement import Placement
 from planner.selection.scene_reason import Reasons
 from planner.selection.scene_screen import GraspScreen
 from planner.selection.sdf import build_screen_sdf
+from planner.selection.stability import GripModel, stability_penalty, tuple_margins
 
 
 @dataclass
@@ -104,6 +105,7 @@ class SceneSelection(GraspProposals, GraspScreen, Pairing, Reasons, OneArm, Plac
         passes the same fake clock to both)."""
         self.s = selector
         self.ctx = selector.ctx
+        self._grip = None  #: (centre of mass, mass, GripModel), read on first use
         self.clock = clock
         self.budget_clock = budget_clock or (clock if clock is not time.perf_counter
                                              else time.process_time)  # fmt: skip
@@ -423,6 +425,7 @@ class SceneSelection(GraspProposals, GraspScreen, Pairing, Reasons, OneArm, Plac
         tail = [c for r in ranked for c, _, _ in r[PER_STRATEGY:]]
         sel.tuples = [c.chosen() for c in (head + tail)[:10]]
         sel.energies = dict(best.terms) | {"travel": travel}
+        sel.extra["grip"] = dict(best.grip)
         sel.composite = comp
         sel.extra["strategy"] = best.strategy
         if best.stages:
@@ -440,8 +443,24 @@ class SceneSelection(GraspProposals, GraspScreen, Pairing, Reasons, OneArm, Plac
         # direct places after the others: the motion plans into the place and out of it
         # without the straight approach and retreat
         comp = comp - 2.0 * np.array([t.place.direct for t in feas])
+        margins = self.grip_margins(feas)
+        for t, k in zip(feas, range(len(feas)), strict=True):
+            t.grip = {n: float(v[k]) for n, v in margins.items()}
+        if sc.w_stability > 0:
+            comp = comp - sc.w_stability * stability_penalty(margins["torque"],
+                                                             sc.stability_margin)  # fmt: skip
         order = np.argsort(-comp, kind="stable")[:10]
         return [(feas[k], float(travel[k]), float(comp[k])) for k in order]
+
+    def grip_margins(self, tuples) -> dict:
+        """planner.selection.stability.tuple_margins of tuples, with the task's object."""
+        if self._grip is None:
+            scene = self.ctx.scene
+            b = scene.object_body
+            self._grip = (np.asarray(scene.model.body_ipos[b], float),
+                          float(scene.model.body_mass[b]), GripModel.from_gripper())  # fmt: skip
+        com, mass, grip = self._grip
+        return tuple_margins(self.s.labeler, tuples, com, mass, grip)
 
     def _log_final(self, log, feas) -> None:
         f32 = {k: torch.as_tensor(np.stack([getattr(t, k) for t in feas]), dtype=torch.float32)

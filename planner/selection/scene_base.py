@@ -82,6 +82,9 @@ class Candidate:
     #: (T_world_object at the pick, at the place) when not the task's (a composite's stage)
     objects: tuple | None = None
     stages: tuple = ()  #: a composite's parts (Candidates), in order
+    #: the grip's stability margins when ranked (planner.selection.stability.tuple_margins:
+    #: torque, friction, contact_area)
+    grip: dict = field(default_factory=dict)
 
     def chosen(self) -> ChosenTuple:
         """The hand-off to motion."""
