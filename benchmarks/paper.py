@@ -49,7 +49,12 @@ NAN = float("nan")
 def parse_config(spec: str) -> PlanConfig:
     """A configuration name, optionally with PlanConfig overrides: "full", "full:k=5",
     "full:k=5,mcmc=3", "scene:strategy=auto", "scene:rehearse=3" (a physics rehearsal of up
-    to 3 planned tuples; off unless named). The name of a run's row is the whole spec."""
+    to 3 planned tuples; off unless named), "scene:alternatives=9" (motion tries up to 9
+    next-ranked tuples when the chosen one's fails, as `make sim` does; 0 unless named: the
+    chosen tuple only, a motion failure counts against Succ). The name of a run's row is the
+    whole spec, and means what it meant when the committed rows were measured: `scene` hands
+    over (the planner's own default is strategy auto:
+    `scene:strategy=auto,rehearse=3,alternatives=9` is what `make sim` runs)."""
     mode, _, rest = spec.partition(":")
     kw, scene_kw = {}, {}
     for item in filter(None, rest.split(",")):
@@ -65,17 +70,20 @@ def parse_config(spec: str) -> PlanConfig:
             except ValueError:
                 raise ValueError(f"configuration '{spec}': {key} must be a number") from None
             continue
-        if key not in ("k", "mcmc", "pairs", "rehearse"):
+        if key not in ("k", "mcmc", "pairs", "rehearse", "alternatives"):
             raise ValueError(
                 f"configuration '{spec}': unknown setting '{key}' (k, mcmc, pairs, ik, strategy, "
-                f"rehearse, {', '.join(SCENE_SETTINGS)})"
+                f"rehearse, alternatives, {', '.join(SCENE_SETTINGS)})"
             )
         try:
             kw[key] = int(val)
         except ValueError:
             raise ValueError(f"configuration '{spec}': {key} must be an integer") from None
     kw.setdefault("rehearse", 0)
-    cfg = PlanConfig(mode=mode, attempts=1, alternatives=0, trace=False, **kw)
+    if mode == "scene":  # a row named `scene` hands over, as the committed rows did
+        kw.setdefault("strategy", "handover")
+    kw.setdefault("alternatives", 0)
+    cfg = PlanConfig(mode=mode, attempts=1, trace=False, **kw)
     if scene_kw:
         sc = cfg.sampler_config(cfg.seed)
         cfg = replace(cfg, sampler=replace(sc, scene=replace(sc.scene, **scene_kw)))
@@ -103,6 +111,9 @@ def run_one(planner: Planner, twin: Twin, config: str, seed: int, pairs: int | N
     row["rehearsed_out"] = len(res.rehearsed_out)
     row["cf"] = int(sel.cf)
     row["plan_time_s"] = sel.timings["total_s"]
+    grip = sel.extra.get("grip") or {}
+    if grip:  # the chosen tuple's grip stability (planner.selection.stability; scene mode)
+        row.update(grip_torque_margin=grip["torque"], grip_contact_pct=100 * grip["contact_area"])
     if not res.feasible:
         row["note"] = sel.reason
         return row

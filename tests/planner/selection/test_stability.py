@@ -95,3 +95,21 @@ def test_the_scene_selection_ranks_by_the_margin_when_asked(cup_selector):
     feasible = [t.grip["torque"] for t in run.tuples if t.ok and t.grip]
     assert sel.extra["grip"]["torque"] == pytest.approx(max(feasible))
     assert max(feasible) > min(feasible)  # the term had something to choose between
+
+
+def test_the_stability_benchmark_sets_margins_beside_outcomes():
+    from benchmarks.stability import markdown, summarize
+
+    rows = [{"case": "t:0", "rank": 0, "strategy": "handover", "torque": 2.0, "contact_pct": 12,
+             "outcome": "slipped in the hand"},
+            {"case": "t:0", "rank": 1, "strategy": "handover", "torque": 9.0, "contact_pct": 50,
+             "outcome": "executes"},
+            {"case": "t:0", "rank": 2, "strategy": "direct", "torque": 5.0, "contact_pct": 30,
+             "outcome": "no motion"}]  # fmt: skip
+    s = summarize(rows, 3.0)
+    assert (s["executed"], s["failed"], s["failed_below_target"]) == (1, 1, 1)
+    assert s["torque_median_failed"] == 2.0 and s["failures"] == {"slipped in the hand": 1}
+    md = markdown({"command": "c", "commit": "x", "date": "d", "ranks": 3, "target": 3.0,
+                   "summary": s, "rows": rows})  # fmt: skip
+    assert "1 of the 1 failed tuples, 0 of the 1 executed" in md
+    assert "| t:0 | 2 | direct | 5.0 | 30 | no motion |" in md
