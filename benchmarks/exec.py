@@ -172,7 +172,7 @@ def builtin_plan(task: str, log=print) -> Plan:
     from planner.api import plan as make_plan
 
     log(f"planning {task} (once; cached in {path.parent}) ...")
-    res = make_plan(task, PlanConfig())
+    res = make_plan(task, PlanConfig(strategy="handover"))  # the whole sequence
     if not res.ok:
         raise SystemExit(f"error: planning {task} failed: {res.reason}")
     return read_plan(res.write(path))

@@ -34,7 +34,7 @@ def run_case(planners: dict, case: str):
     task, seed, rank = case.split(":")
     seed, rank = int(seed), int(rank)
     pl = planners.get(task) or planners.setdefault(task, Planner(task))
-    sel, _ = pl.select(PlanConfig(seed=seed), seed)
+    sel, _ = pl.select(PlanConfig(seed=seed, strategy="handover"), seed)
     if rank >= len(sel.tuples):
         return "", f"{case}: only {len(sel.tuples)} tuples", None
     chosen = sel.tuples[rank]

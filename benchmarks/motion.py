@@ -194,7 +194,7 @@ def run_task(task: str, seeds: int, tuples: int, log) -> list[dict]:
     sp = pl.sequence
     out = []
     for seed in range(seeds):
-        cfg = PlanConfig(seed=seed, trace=False)
+        cfg = PlanConfig(seed=seed, trace=False, strategy="handover")
         sel, _ = pl.select(cfg, seed)
         if not sel.tuples:
             log(f"[motion-bench] {task} seed {seed}: no approved tuple ({sel.reason})")

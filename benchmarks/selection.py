@@ -165,7 +165,9 @@ def main(argv=None) -> int:
         name = planner.task.name
         for seed in range(seeds):
             for mode in modes:
-                cfg = PlanConfig(mode=mode, pairs=args.pairs, trace=False, threads=None)
+                # `scene` hands over, as in the committed rows (PlanConfig's default: auto)
+                cfg = PlanConfig(mode=mode, pairs=args.pairs, trace=False, threads=None,
+                                 strategy="handover")  # fmt: skip
                 meter = LoadMeter()
                 s, _ = planner.select(cfg, seed)
                 load = meter.done()

@@ -107,7 +107,8 @@ def _sim(args) -> int:
 
         cfg = PlanConfig(mode=args.mode, seed=args.seed, pairs=args.pairs, k=args.k,
                          mcmc=args.mcmc, strategy=args.strategy,
-                         rehearse=args.rehearse, perception=args.perception)  # fmt: skip
+                         rehearse=args.rehearse, perception=args.perception,
+                         depth_files=args.depth_files)  # fmt: skip
         try:
             res = plan(args.task, cfg, log=lambda m: print(m, flush=True),
                        rehearse=Rehearser() if args.rehearse else None)  # fmt: skip

@@ -58,6 +58,7 @@ def plan_config(args):
         threads=args.threads,
         strategy=args.strategy,
         perception=getattr(args, "perception", "truth"),
+        depth_files=getattr(args, "depth_files", None),
     )
 
 

@@ -33,8 +33,14 @@ from planner.handoff import ChosenTuple, MotionConfig
 from planner.motion import MotionError, MotionResult, SequencePlanner, build_plan
 from planner.plan import Plan, write_plan
 from planner.selection.result import Selection
-from planner.selection.sampler import CONFIGS, SamplerConfig, check_strategy, default_attempts
-from planner.strategies import PERCEPTION
+from planner.selection.sampler import (
+    CONFIGS,
+    SCENE,
+    SamplerConfig,
+    check_strategy,
+    default_attempts,
+)
+from planner.strategies import PERCEPTION, SCENE_DEFAULT
 
 EXIT_OK, EXIT_MOTION, EXIT_INFEASIBLE, EXIT_REHEARSAL = 0, 3, 4, 5
 IK_CHOICES = ("subnet", "analytic_fd")
@@ -69,19 +75,27 @@ class PlanConfig:
     #: IK the smoothness energy differentiates through: "subnet" (SubnetIK, the method) or
     #: "analytic_fd" (the analytic IK with finite-difference gradients: the paper's appendix)
     ik: str = "subnet"
-    #: how the object is reoriented (the `scene` mode): handover (the default), direct (one
-    #: arm picks and places) or auto (the shorter estimated cycle time); the method's modes
-    #: and the baseline always hand over
-    strategy: str = "handover"
+    #: how the object is reoriented (the `scene` mode): auto (the cheapest feasible strategy
+    #: by estimated cycle time), handover, direct (one arm picks and places) or placement;
+    #: None: the mode's default (`auto` for scene, planner.strategies.SCENE_DEFAULT, or the
+    #: `sampler`'s own when one is given; the method's modes and the baseline always hand
+    #: over)
+    strategy: str | None = None
     #: where the object's initial pose comes from: "truth" (the task file, perfect
     #: perception, as the method assumes) or "cameras" (the cell's depth cameras, rendered
     #: with their noise model, segmented against the known cell and registered:
     #: twin.perceive_cameras; plan() and the command lines take it, a Planner is built for
     #: one pose)
     perception: str = "truth"
+    #: a folder of depth images from real cameras (twin.depth_files: cameras.yaml and 16-bit
+    #: PNGs) to perceive the object from instead of rendering the cell's cameras; implies
+    #: perception "cameras"
+    depth_files: str | None = None
 
     def __post_init__(self):
-        check_strategy(self.mode, self.strategy)
+        if self.depth_files is not None:
+            object.__setattr__(self, "perception", "cameras")
+        check_strategy(self.mode, self.strategy_used)
         if self.perception not in PERCEPTION:
             raise ValueError(f"perception must be one of {', '.join(PERCEPTION)}, "
                              f"got '{self.perception}'")  # fmt: skip
@@ -94,6 +108,15 @@ class PlanConfig:
             raise ValueError("attempts >= 1, alternatives >= 0 and rehearse >= 0 are required")
 
     @property
+    def strategy_used(self) -> str:
+        """The strategy asked for: `strategy`, or the mode's default."""
+        if self.strategy is not None:
+            return self.strategy
+        if self.sampler is not None:
+            return self.sampler.scene.strategy
+        return SCENE_DEFAULT if self.mode == SCENE else "handover"
+
+    @property
     def n_attempts(self) -> int:
         return self.attempts if self.attempts is not None else default_attempts(self.mode)
 
@@ -103,8 +126,8 @@ class PlanConfig:
         else:
             sc = SamplerConfig(mode=self.mode, k=self.k, mcmc=self.mcmc, pairs=self.pairs,
                                seed=seed)  # fmt: skip
-        if self.strategy != sc.scene.strategy and self.strategy != "handover":
-            sc = replace(sc, scene=replace(sc.scene, strategy=self.strategy))
+        if self.strategy_used != sc.scene.strategy:
+            sc = replace(sc, scene=replace(sc.scene, strategy=self.strategy_used))
         return sc
 
 
@@ -389,16 +412,22 @@ def _set_threads(cfg: PlanConfig) -> None:
         torch.set_num_threads(cfg.threads)
 
 
-def perceived_task(task, seed: int = 0):
+def perceived_task(task, seed: int = 0, depth_files=None):
     """The task with the object's initial pose as the cell's depth cameras see it ->
-    (Task, PoseEstimate): rendered with the noise model at `seed`, segmented against the
-    known cell, registered (twin.perceive_cameras.estimate_object_pose). The task file,
-    its fixtures and the target are the file's: the plan refers to the same file."""
+    (Task, PoseEstimate): rendered with the noise model at `seed` (or read from the depth
+    set `depth_files`, twin.depth_files), segmented against the known cell, registered
+    (twin.perceive_cameras.estimate_object_pose). The task file, its fixtures and the target
+    are the file's: the plan refers to the same file."""
     from twin.perceive_cameras import estimate_object_pose
     from twin.task import Task, load_task
 
     t = task if isinstance(task, Task) else load_task(task)
-    est = estimate_object_pose(t, seed=seed)
+    if depth_files is not None:
+        from twin.depth_files import estimate_from_files
+
+        est = estimate_from_files(t, depth_files, seed=seed)
+    else:
+        est = estimate_object_pose(t, seed=seed)
     return replace(t, T_world_object_init=np.asarray(est.T_world_object, float)), est
 
 
@@ -424,11 +453,11 @@ def plan(task, cfg: PlanConfig | None = None, log: Log | None = None,
     cfg = cfg or PlanConfig()
     log = log or _quiet
     est = None
-    if cfg.perception == "cameras":
+    if cfg.perception == "cameras" or cfg.depth_files is not None:
         from twin.task import load_task
 
         truth = load_task(task)
-        task, est = perceived_task(truth, seed=cfg.seed)
+        task, est = perceived_task(truth, seed=cfg.seed, depth_files=cfg.depth_files)
         sc = perception_scores(truth, est)
         log(f"[perceive] object from the cameras: fitness {sc['fitness']:.2f}, rmse "
             f"{sc['rmse_mm']:.1f} mm, {sc['timings_s']['total']:.1f} s; against the task "

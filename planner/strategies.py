@@ -11,11 +11,14 @@ start-up)."""
 STRATEGIES = ("handover", "direct", "placement")
 #: what the scene mode can be asked for: a strategy, or `auto` (the cheapest feasible one)
 SCENE_STRATEGIES = (*STRATEGIES, "auto")
+#: the scene mode's strategy when none is named (PlanConfig.strategy None); the method's
+#: modes and the baseline always hand over
+SCENE_DEFAULT = "auto"
 #: the command lines' help of --strategy (python -m planner, python -m executor sim)
 STRATEGY_HELP = (
-    "scene mode: handover (default), direct (one arm picks and places), placement (set down "
-    "in a stable pose and picked up again), auto (handover or direct, the shorter estimated "
-    "cycle time; a placement where neither is feasible)"
+    "scene mode: auto (default: handover or direct, the shorter estimated cycle time; a "
+    "placement where neither is feasible), handover (the method's sequence), direct (one arm "
+    "picks and places), placement (set down in a stable pose and picked up again)"
 )
 #: where the object's initial pose comes from (PlanConfig.perception)
 PERCEPTION = ("truth", "cameras")
@@ -24,7 +27,7 @@ PERCEPTION = ("truth", "cameras")
 def add_plan_options(parser) -> None:
     """--strategy and --perception, as `python -m planner` and `python -m executor sim` take
     them (an argparse parser or group)."""
-    parser.add_argument("--strategy", default="handover", choices=SCENE_STRATEGIES,
+    parser.add_argument("--strategy", default=None, choices=SCENE_STRATEGIES,
                         help=STRATEGY_HELP)  # fmt: skip
     parser.add_argument(
         "--perception",
@@ -32,4 +35,12 @@ def add_plan_options(parser) -> None:
         choices=PERCEPTION,
         help="the object's initial pose for planning: truth (the task file) or cameras (the "
         "cell's depth cameras, segmented and registered); a simulated run executes the truth",
+    )
+    parser.add_argument(
+        "--depth-files",
+        default=None,
+        metavar="DIR",
+        help="perceive the object from recorded depth images (cameras.yaml and 16-bit PNGs, "
+        "python -m twin.depth_files) instead of rendering the cameras; implies --perception "
+        "cameras",
     )

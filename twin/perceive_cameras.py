@@ -399,23 +399,36 @@ def estimate_object_pose(
     data: mujoco.MjData | None = None,
     rig: CameraRig | None = None,
     noise: bool = True,
+    depths: list | None = None,
 ) -> PoseEstimate:
     """The object's pose from the cell's depth cameras (module doc). scene_or_task: a
     twin.scene.Scene, a Task, or a built-in name / path (composed with `cell`, default the
     cell config in use); data: the state to look at (default: the home keyframe, the object at
     its initial pose); seed: the noise's; rig: a CameraRig to reuse (closed by its owner);
-    noise=False: exact depth (for checks)."""
+    noise=False: exact depth (for checks); depths: the images themselves [m] (H, W), one per
+    camera of the cell in its order (real cameras: twin.depth_files), instead of rendering
+    them; the expected depth of the known cell is rendered from the same cameras."""
     t_start = time.perf_counter()
     scene = scene_or_task if isinstance(scene_or_task, Scene) else build_scene(scene_or_task, cell)
     data = _home_data(scene) if data is None else data
     own = rig is None
     rig = CameraRig(scene) if own else rig
     try:
+        given = depths
+        if given is not None and len(given) != len(rig.cameras):
+            raise ValueError(f"{len(given)} depth images for {len(rig.cameras)} cameras")
         depths, expected = [], []
         for i, cam in enumerate(rig.cameras):
-            z = rig.depth(data, cam)
-            if noise:
-                z = apply_depth_noise(z, cam, np.random.default_rng([seed, i]))
+            if given is not None:
+                z = np.asarray(given[i], np.float32)
+                if z.shape != (cam.height, cam.width):
+                    raise ValueError(f"camera '{cam.name}': a depth image of {z.shape[1]} x "
+                                     f"{z.shape[0]} px, the camera has {cam.width} x "
+                                     f"{cam.height}")  # fmt: skip
+            else:
+                z = rig.depth(data, cam)
+                if noise:
+                    z = apply_depth_noise(z, cam, np.random.default_rng([seed, i]))
             depths.append(z)
             expected.append(rig.depth(data, cam, hide_object=True))
         t_render = time.perf_counter()

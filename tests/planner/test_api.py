@@ -22,7 +22,7 @@ def t_brick_copy(tmp_path_factory):
 @pytest.fixture(scope="module")
 def planned(t_brick_copy):
     planner = Planner(t_brick_copy)
-    res = planner.run(PlanConfig(seed=0, attempts=2))
+    res = planner.run(PlanConfig(seed=0, attempts=2, strategy="handover"))
     assert res.ok, res.reason
     return planner, res
 
@@ -81,11 +81,16 @@ def test_motion_plans_from_the_configurations_the_filter_checked(planned):
     assert check_chosen_once(res) >= 6
 
 
-@pytest.mark.parametrize("task", ["cup", "bridge_brick"])
-def test_the_built_in_tasks_plan_from_the_chosen_configurations(task):
-    res = plan(task, PlanConfig(seed=0))
+@pytest.mark.parametrize(
+    "task, strategy, poses",
+    [("cup", "handover", 6), ("bridge_brick", "handover", 6), ("t_brick", "direct", 4)],
+)
+def test_the_built_in_tasks_plan_from_the_chosen_configurations(task, strategy, poses):
+    """A handover visits PK, HO, RG, PL and their pre-poses; one arm PK, PL and theirs."""
+    res = plan(task, PlanConfig(seed=0, strategy=strategy))
     assert res.ok, res.reason
-    assert check_chosen_once(res) >= 6
+    assert res.plan.settings["strategy"] == strategy
+    assert check_chosen_once(res) >= poses
 
 
 def test_a_plan_config_motion_is_used_not_ignored():

@@ -62,8 +62,17 @@ def test_auto_takes_the_strategy_with_the_shorter_estimated_cycle(cup):
     assert order.index(other) <= PER_STRATEGY
 
 
-def test_the_default_and_the_methods_modes_hand_over(cup):
-    res = cup.run(PlanConfig(seed=0))
+def test_the_default_chooses_and_the_methods_modes_hand_over(cup):
+    """The scene mode chooses its strategy unless one is named (the cup: one arm does it in
+    less time); a named handover hands over; the method's modes can do nothing else."""
+    assert PlanConfig().strategy_used == "auto"
+    assert PlanConfig(mode="full").strategy_used == "handover"
+    sc = SamplerConfig(mode="scene", scene=SceneConfig(strategy="direct"))
+    assert PlanConfig(sampler=sc).strategy_used == "direct"  # the sampler's own
+    assert PlanConfig(sampler=sc, strategy="handover").sampler_config(0).scene.strategy == (
+        "handover"
+    )
+    res = cup.run(PlanConfig(seed=0, strategy="handover"))
     assert res.ok and res.plan.settings["strategy"] == "handover"
     roles = res.plan.roles
     assert roles["holding"] != roles["receiving"]
@@ -87,7 +96,7 @@ def test_no_one_arm_tuple_is_one_line_naming_what_removed_them(tmp_path):
 def test_a_handover_plans_metrics_are_unchanged_by_the_generic_definition(cup):
     """Traj delta / Dur as each arm's travel while it holds the object equal the method's
     PK -> HO + RG -> PL on a handover plan."""
-    res = cup.run(PlanConfig(seed=0))
+    res = cup.run(PlanConfig(seed=0, strategy="handover"))
     p = res.plan
     (h, i_pk, i_hr), (r, i_rg, i_pl) = holding_intervals(p)
     assert (h, r) == (p.roles["holding"], p.roles["receiving"])

@@ -574,7 +574,7 @@ def test_a_place_whose_pre_place_is_out_of_reach_is_placed_directly():
     strict = sel.select(SamplerConfig(mode=SCENE, seed=0, scene=SceneConfig(
         max_batches=2, direct_place=False)))  # fmt: skip
     assert not strict.feasible and "place" in strict.reason
-    res = Planner(path, selector=sel).run(PlanConfig(alternatives=2))
+    res = Planner(path, selector=sel).run(PlanConfig(alternatives=2, strategy="handover"))
     assert res.ok, res.attempts[-1].reason
     arm = res.plan.roles["receiving"]
     T_pl = np.asarray(res.plan.key_poses["pl"])
