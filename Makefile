@@ -97,8 +97,8 @@ SEED ?= 0
 # a set drawn by other code gets another folder, so the journal never mixes two sets' runs
 RANDOM_HASH = $(shell MUJOCO_GL=egl $(PY) -c 'from twin.suite.randomset import generator_hash as h; print(h())')
 RANDOM_DIR = runs/random_tasks/seed$(SEED)-$(RANDOM_HASH)
-# the project's configuration: the strategy chosen per task, up to 3 tuples rehearsed in physics
-RANDOM_CONFIGS ?= scene:strategy=auto,rehearse=3
+# the project's configuration (benchmarks.paper.PRESETS: what make sim runs)
+RANDOM_CONFIGS ?= sim
 .PHONY: bench-random
 bench-random: $(STAMP) ## RANDOM_CONFIGS over N=200 random tasks of SEED=0 (runs/random_tasks), resumable, rows per family and tier -> results/bench_random.*
 	$(PY) -m twin.suite random --seed $(SEED) --n $(N) --out $(RANDOM_DIR) --reuse

@@ -53,8 +53,11 @@ def parse_config(spec: str) -> PlanConfig:
     next-ranked tuples when the chosen one's fails, as `make sim` does; 0 unless named: the
     chosen tuple only, a motion failure counts against Succ). The name of a run's row is the
     whole spec, and means what it meant when the committed rows were measured: `scene` hands
-    over (the planner's own default is strategy auto:
-    `scene:strategy=auto,rehearse=3,alternatives=9` is what `make sim` runs)."""
+    over (the planner's own default is strategy auto: `sim`, PRESETS, is what `make sim`
+    runs; "sim:w_stability=1" adds to it)."""
+    name, _, more = spec.partition(":")
+    if name in PRESETS:  # a named configuration, with further overrides after it
+        spec = PRESETS[name] + ("," + more if more else "")
     mode, _, rest = spec.partition(":")
     kw, scene_kw = {}, {}
     for item in filter(None, rest.split(",")):
@@ -89,6 +92,11 @@ def parse_config(spec: str) -> PlanConfig:
         cfg = replace(cfg, sampler=replace(sc, scene=replace(sc.scene, **scene_kw)))
     return cfg
 
+
+#: named configurations: `sim` is what `make sim` and `python -m planner plan` run (the
+#: PlanConfig defaults: the strategy chosen per task, up to 9 alternatives when motion
+#: fails, and the executor's rehearsal of up to 3 planned tuples)
+PRESETS = {"sim": "scene:strategy=auto,rehearse=3,alternatives=9"}
 
 #: the scene mode's ranking settings a configuration may name (SceneConfig fields)
 SCENE_SETTINGS = ("w_stability", "stability_margin", "w_conf")

@@ -60,3 +60,27 @@ def test_blocked_straight_retreat_falls_back_to_the_free_move(tmp_path):
     assert main([*args, "--out", str(out)]) == 0
     run = json.loads(out.with_suffix(".json").read_text())["runs"][0]
     assert run["planned"] and run["succ_pct"] == 100.0, run["note"]
+
+
+def test_the_named_configurations_mean_what_the_command_lines_run():
+    """`sim` is make sim's configuration (the PlanConfig defaults and the executor's
+    rehearsal); a row named `scene` hands over, as when its committed rows were measured;
+    scene settings apply to the scene mode only."""
+    import pytest
+
+    from benchmarks.paper import parse_config
+    from planner.api import PlanConfig
+
+    sim, default = parse_config("sim"), PlanConfig()
+    assert (sim.mode, sim.strategy_used, sim.alternatives, sim.rehearse) == (
+        default.mode, default.strategy_used, default.alternatives, 3
+    )  # fmt: skip
+    assert parse_config("scene").strategy_used == "handover"
+    assert parse_config("scene").alternatives == 0 and parse_config("scene").rehearse == 0
+    tuned = parse_config("sim:w_stability=0.5")
+    assert tuned.sampler_config(4).scene.w_stability == 0.5 and tuned.alternatives == 9
+    assert tuned.sampler_config(4).seed == 4 and tuned.strategy_used == "auto"
+    with pytest.raises(ValueError, match="setting of the scene mode"):
+        parse_config("full:w_stability=1")
+    with pytest.raises(ValueError, match="unknown setting 'speed'"):
+        parse_config("sim:speed=2")
