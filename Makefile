@@ -40,8 +40,8 @@ build: $(STAMP) ## the wheel and the sdist -> dist/ (the wheel ships mjcf/ and t
 	rm -rf build dist
 	$(PY) -m build --no-isolation --outdir dist .
 
-sim: $(STAMP) ## plan and execute TASK (cup, t_brick, bridge_brick or a path); FAST=1 for lockstep; STRATEGY=handover|direct|placement forces one (default auto); PERCEPTION=cameras plans from the depth cameras
-	$(PY) -m executor sim $(TASK) $(if $(filter 1,$(FAST)),--lockstep,) $(if $(STRATEGY),--strategy $(STRATEGY),) $(if $(PERCEPTION),--perception $(PERCEPTION),) $(SIM_ARGS)
+sim: $(STAMP) ## plan and execute TASK (cup, t_brick, bridge_brick or a path); FAST=1 for lockstep; STRATEGY=handover|direct|placement forces one (default auto); PROFILE=fast for the fast motion profile; PERCEPTION=cameras plans from the depth cameras
+	$(PY) -m executor sim $(TASK) $(if $(filter 1,$(FAST)),--lockstep,) $(if $(STRATEGY),--strategy $(STRATEGY),) $(if $(PROFILE),--profile $(PROFILE),) $(if $(PERCEPTION),--perception $(PERCEPTION),) $(SIM_ARGS)
 
 REVIEW_BIND ?= 127.0.0.1
 review: $(STAMP) ## open the latest run's recording (viewer servers on 127.0.0.1; REVIEW_BIND=0.0.0.0 serves the network)

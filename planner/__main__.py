@@ -47,6 +47,7 @@ def _add_selection_args(p: argparse.ArgumentParser, modes=CONFIGS) -> None:
 
 def plan_config(args):
     from planner.api import PlanConfig
+    from planner.strategies import motion_for
 
     return PlanConfig(
         mode=args.mode,
@@ -59,6 +60,7 @@ def plan_config(args):
         strategy=args.strategy,
         perception=getattr(args, "perception", "truth"),
         depth_files=getattr(args, "depth_files", None),
+        motion=motion_for(getattr(args, "profile", "default")),
     )
 
 

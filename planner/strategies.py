@@ -20,13 +20,24 @@ STRATEGY_HELP = (
     "placement where neither is feasible), handover (the method's sequence), direct (one arm "
     "picks and places), placement (set down in a stable pose and picked up again)"
 )
+#: motion profiles the command lines offer (planner.handoff.MotionConfig, .fast())
+PROFILES = ("default", "fast")
 #: where the object's initial pose comes from (PlanConfig.perception)
 PERCEPTION = ("truth", "cameras")
 
 
+def motion_for(profile: str):
+    """The MotionConfig of a --profile name (None: the planner's default)."""
+    if profile == "default":
+        return None
+    from planner.handoff import MotionConfig
+
+    return MotionConfig.fast()
+
+
 def add_plan_options(parser) -> None:
-    """--strategy and --perception, as `python -m planner` and `python -m executor sim` take
-    them (an argparse parser or group)."""
+    """--strategy, --perception, --profile and --depth-files, as `python -m planner` and
+    `python -m executor sim` take them (an argparse parser or group)."""
     parser.add_argument("--strategy", default=None, choices=SCENE_STRATEGIES,
                         help=STRATEGY_HELP)  # fmt: skip
     parser.add_argument(
@@ -35,6 +46,14 @@ def add_plan_options(parser) -> None:
         choices=PERCEPTION,
         help="the object's initial pose for planning: truth (the task file) or cameras (the "
         "cell's depth cameras, segmented and registered); a simulated run executes the truth",
+    )
+    parser.add_argument(
+        "--profile",
+        default="default",
+        choices=PROFILES,
+        help="motion limits: default (the cell config's) or fast (UR's own MoveIt "
+        "accelerations, 0.5 m/s tool moves, blended sequences: MotionConfig.fast, "
+        "docs/motion.md)",
     )
     parser.add_argument(
         "--depth-files",

@@ -120,3 +120,23 @@ def test_a_task_that_needs_the_handover_still_gets_one_under_auto(tmp_path):
     assert p.settings["strategy"] == "handover"
     assert p.roles["holding"] != p.roles["receiving"]
     assert {t.strategy for t in res.selection.tuples} == {"handover"}
+
+
+def test_the_command_lines_plan_options_reach_the_plan_config():
+    """--strategy, --profile and --depth-files as both command lines parse them."""
+    import argparse
+
+    from planner.__main__ import plan_config
+    from planner.strategies import add_plan_options
+
+    p = argparse.ArgumentParser()
+    add_plan_options(p)
+    for k, v in dict(mode="scene", k=3, mcmc=5, pairs=200, seed=0, attempts=None,
+                     threads=1).items():  # fmt: skip
+        p.add_argument(f"--{k}", default=v)
+    cfg = plan_config(p.parse_args([]))
+    assert cfg.strategy_used == "auto" and cfg.motion is None and cfg.perception == "truth"
+    cfg = plan_config(p.parse_args(["--strategy", "handover", "--profile", "fast",
+                                    "--depth-files", "some/dir"]))  # fmt: skip
+    assert cfg.strategy_used == "handover" and cfg.motion.profile == "fast"
+    assert cfg.motion.blend and cfg.perception == "cameras" and cfg.depth_files == "some/dir"
