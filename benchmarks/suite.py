@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks import REPO
+from executor.metrics import plan_failure_class
 
 CONFIGS = (
     "scene",
@@ -303,6 +304,14 @@ def aggregate(name: str, runs: list[dict], **extra) -> dict:
         rehearsed_out=int(sum(r.get("rehearsed_out", 0) for r in runs)),
         # executions that do not count, by class (executor.metrics.FAILURE_CLASSES)
         failures=dict(collections.Counter(r["failure"] for r in runs if r.get("failure"))),
+        # runs without a plan, by the stage and reason that ended them (from their note)
+        plan_failures=dict(
+            collections.Counter(
+                plan_failure_class(r.get("note", ""))
+                for r in runs
+                if not r.get("planned") and not r.get("failed")
+            )
+        ),  # fmt: skip
         exec_of_succ=float(exe / succ) if succ else float("nan"),
     )
     return row
@@ -405,6 +414,11 @@ def _ci(v: float, ci: list[float]) -> str:
     return f"{v:.1f} [{ci[0]:.0f}, {ci[1]:.0f}]"
 
 
+def _counts(d: dict | None) -> str:
+    """'class n, class n' largest first, or a dash."""
+    return ", ".join(f"{k} {v}" for k, v in sorted((d or {}).items(), key=lambda kv: -kv[1])) or "–"
+
+
 def markdown(doc: dict) -> str:
     head = ["config", "tier", "runs", "planned", "Succ % [95 % CI]", "Exec % [95 % CI]"]
     head += [c[1] for c in COLUMNS]
@@ -463,6 +477,15 @@ def markdown(doc: dict) -> str:
         lines += ["", "Runs made at commit: " + "; ".join(
             f"{c} ({', '.join(v)})" for c, v in by_commit.items()) + "."]  # fmt: skip
     failed = [r for r in doc["runs"] if r.get("failed")]
+    tops = [r for r in doc["rows"] if "tier" not in r]
+    if any(r.get("failures") or r.get("plan_failures") for r in tops):
+        lines += ["", "Failed runs by the stage and reason that ended them (no plan: "
+                  "executor.metrics.PLAN_FAILURE_CLASSES; planned but not executed: "
+                  "FAILURE_CLASSES, docs/failures.md):", "",
+                  "| config | no plan | lost in the twin |", "|---|---|---|"]  # fmt: skip
+        for r in tops:
+            lines.append(f"| {r['name']} | {_counts(r.get('plan_failures'))} | "
+                         f"{_counts(r.get('failures'))} |")  # fmt: skip
     lines += ["", f"Runs that crashed (recorded, not lost): {len(failed)}."]
     for r in failed[:20]:
         lines.append(f"- {r['task']} {r['config']} seed {r['seed']}: {r['note']}")

@@ -106,6 +106,57 @@ FAILURE_CLASSES = {
 }
 
 
+#: why a run got no plan, by the stage and reason that ended it (plan_failure_class)
+PLAN_FAILURE_CLASSES = {
+    "no pick grasp": "no grasp at the object's initial pose is free and good enough",
+    "no place grasp": "no grasp at the target is free, good enough and approachable",
+    "no room for the handover": "picks and places exist, but no handover fits both grippers",
+    "out of reach": "no arm has an IK solution at the grasp",
+    "no feasible tuple": "the selection found none (no more specific reason)",
+    "IK in motion": "motion found no free IK branch for a key or pre-pose",
+    "motion without a path": "a segment's path search found no path",
+    "motion collision": "a straight segment (approach, lift, retreat) collides",
+    "motion limits": "a segment's timing could not meet the joint limits, or tracking",
+    "rehearsal failed": "every rehearsed tuple lost its object in the twin's physics",
+    "other": "any other reason",
+}
+
+_PLAN_RULES = (  # (class, substrings of the one-line reason), first match wins
+    ("rehearsal failed", ("rehearsal",)),
+    ("out of reach", ("out of reach of", "out of reach:")),
+    ("no pick grasp", ("no pick grasp", "the pick is blocked", "pick grasps have")),
+    ("no place grasp", ("no place grasp", "the target at", "place grasps have")),
+    ("no room for the handover", ("grippers overlap", "at the regrasp", "handover")),
+    ("IK in motion", ("IK branches", "no analytic IK", "out of reach (no analytic")),
+    ("motion without a path", ("found no path",)),
+    ("motion collision", ("straight move collides",)),
+    ("motion limits", ("exceed the limits", "tracking lost")),
+    ("no feasible tuple", ("no feasible", "no collision-free combination")),
+)
+
+
+def plan_failure_class(reason: str) -> str:
+    """The PLAN_FAILURE_CLASSES key of a run that got no plan, from its one-line reason
+    (the selection's, "motion: ...", "rehearsal: ...")."""
+    motion = reason.startswith("motion")
+    if "lost per filter " in reason:  # the method's modes: the filter stage that lost most
+        stage = reason.split("lost per filter ", 1)[1].split()[0]
+        use, _, check = stage.partition("_")
+        if check == "ik":
+            return "out of reach"
+        return {"pk": "no pick grasp", "pl": "no place grasp"}.get(use, "no room for the handover")
+    for name, keys in _PLAN_RULES:
+        if name in ("IK in motion", "motion without a path", "motion collision",
+                    "motion limits") and not motion:  # fmt: skip
+            continue
+        if motion and name in ("out of reach", "no pick grasp", "no place grasp",
+                               "no room for the handover"):  # fmt: skip
+            continue
+        if any(k in reason for k in keys):
+            return name
+    return "other"
+
+
 def failure_class(plan: Plan, res: Result) -> str:
     """The FAILURE_CLASSES key of a failed execution ("" when it counts), from the abort
     reason and the phase it stopped in (by the phase's stage, not its name) or, for a run

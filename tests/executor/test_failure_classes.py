@@ -77,3 +77,36 @@ def test_each_failure_has_its_class(res, expected):
 def test_run_metrics_carry_the_class():
     m = run_metrics(_plan(), _result(final=_moved(0.3), released=GOAL))
     assert m["failure"] == "tipped after the release" and not m["exec_success"]
+
+
+@pytest.mark.parametrize(
+    "reason, cls",
+    [
+        ("no feasible tuple: no pick grasp is good enough: of the 467 most clear", "no pick grasp"),
+        ("no feasible tuple: the pick is blocked on every side by init_leg1", "no pick grasp"),
+        ("no feasible tuple: no place grasp is good enough: of the 11", "no place grasp"),
+        ("no feasible tuple: the target at (0.52, 0.20, 0.13) m is in reach but not its approach",
+         "no place grasp"),
+        ("no feasible tuple: the grippers overlap on the object in 43360 of 43360 pick/place",
+         "no room for the handover"),
+        ("no feasible tuple: the object at (-0.22, 0.58, 0.02) m is out of reach of either arm",
+         "out of reach"),
+        ("no feasible tuple among 200: lost per filter pk_collision 182, pl_collision 10",
+         "no pick grasp"),
+        ("no feasible tuple among 200: lost per filter pl_ik 150, pk_collision 10", "out of reach"),
+        ("no feasible tuple: lost per filter ho_collision 120", "no room for the handover"),
+        ("motion: key pose 'rg': right: all 8 IK branches are in collision", "IK in motion"),
+        ("motion: segment 'pre-pick': found no path (4 tries", "motion without a path"),
+        ("motion: segment 'left lift': straight move collides (robot-scene: init_stand_plate",
+         "motion collision"),
+        ("motion: segment 'right approach place': samples exceed the limits", "motion limits"),
+        ("rehearsal: 3 planned tuples failed their rehearsal in the twin's physics; first: "
+         "object dropped at the handover", "rehearsal failed"),
+        ("no feasible tuple", "no feasible tuple"),
+        ("something new", "other"),
+    ],
+)  # fmt: skip
+def test_a_run_without_a_plan_is_classed_by_what_ended_it(reason, cls):
+    from executor.metrics import PLAN_FAILURE_CLASSES, plan_failure_class
+
+    assert plan_failure_class(reason) == cls and cls in PLAN_FAILURE_CLASSES
