@@ -115,8 +115,9 @@ class SceneConfig:
     #: ranking: minus w_stability x a penalty rising from 0 at a grip torque margin of
     #: `stability_margin` to 1 at none (planner.selection.stability: the pads' friction
     #: against the turn about the closing axis under gravity and the planned acceleration,
-    #: the smallest over the grasps a tuple carries the object in). Off by default: measured
-    #: on the suite (docs/stability.md) it changed no execution outcome
+    #: the smallest over the grasps a tuple carries the object in). Off by default: on 42
+    #: ranked tuples of 7 suite runs that lost objects (docs/stability.md) none had a margin
+    #: under 3, and within a task the margin did not pick the tuple that executes
     w_stability: float = 0.0
     stability_margin: float = 3.0
     noise_scale: float = 0.7  #: reverse-step noise of the proposals (the prior's default)
