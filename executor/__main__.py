@@ -104,13 +104,13 @@ def _sim(args) -> int:
         name = Path(args.task).stem
         args.out = args.out or str(runs_dir() / f"{name}-{stamp()}")
         from executor.rehearse import Rehearser
-        from planner.strategies import motion_for
+        from planner.handoff import MotionConfig
 
         cfg = PlanConfig(mode=args.mode, seed=args.seed, pairs=args.pairs, k=args.k,
                          mcmc=args.mcmc, strategy=args.strategy,
                          rehearse=args.rehearse, perception=args.perception,
                          depth_files=args.depth_files,
-                         motion=motion_for(args.profile))  # fmt: skip
+                         motion=MotionConfig.for_profile(args.profile))  # fmt: skip
         try:
             res = plan(args.task, cfg, log=lambda m: print(m, flush=True),
                        rehearse=Rehearser() if args.rehearse else None)  # fmt: skip

@@ -47,7 +47,7 @@ def _add_selection_args(p: argparse.ArgumentParser, modes=CONFIGS) -> None:
 
 def plan_config(args):
     from planner.api import PlanConfig
-    from planner.strategies import motion_for
+    from planner.handoff import MotionConfig
 
     return PlanConfig(
         mode=args.mode,
@@ -60,7 +60,7 @@ def plan_config(args):
         strategy=args.strategy,
         perception=getattr(args, "perception", "truth"),
         depth_files=getattr(args, "depth_files", None),
-        motion=motion_for(getattr(args, "profile", "default")),
+        motion=MotionConfig.for_profile(getattr(args, "profile", "default")),
     )
 
 

@@ -242,6 +242,14 @@ class MotionConfig:
     profile: str = "default"
 
     @classmethod
+    def for_profile(cls, profile: str) -> MotionConfig | None:
+        """The configuration of a command line's --profile (planner.strategies.PROFILES):
+        None for "default" (the planner's own), the fast preset for "fast"."""
+        if profile not in ("default", "fast"):
+            raise ValueError(f"profile must be default or fast, got '{profile}'")
+        return cls.fast() if profile == "fast" else None
+
+    @classmethod
     def fast(cls, **over) -> MotionConfig:
         """The opt-in fast profile (issue 28; mjcf/ur12e/README.md and docs/motion.md give
         each figure's source): the joint accelerations of UR's own MoveIt configuration

@@ -26,15 +26,6 @@ PROFILES = ("default", "fast")
 PERCEPTION = ("truth", "cameras")
 
 
-def motion_for(profile: str):
-    """The MotionConfig of a --profile name (None: the planner's default)."""
-    if profile == "default":
-        return None
-    from planner.handoff import MotionConfig
-
-    return MotionConfig.fast()
-
-
 def add_plan_options(parser) -> None:
     """--strategy, --perception, --profile and --depth-files, as `python -m planner` and
     `python -m executor sim` take them (an argparse parser or group)."""
