@@ -31,6 +31,7 @@ from datetime import UTC, datetime
 
 import numpy as np
 
+from benchmarks import source_commit
 from link.resources import SUITE_DIR
 from planner.api import PlanConfig, Planner
 from planner.motion.verify import verify_plan
@@ -121,13 +122,10 @@ def main(argv=None) -> int:
     ap.add_argument("--builtin-seeds", type=int, default=3)
     ap.add_argument("--out", default="results/gap")
     args = ap.parse_args(argv)
-    import subprocess
-
     import torch
 
     torch.set_num_threads(1)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True).stdout.strip() or "unknown"  # fmt: skip
+    commit = source_commit() or "unknown"
     runs = []
     for group, items in groups(args.suite_n, args.builtin_seeds).items():
         planners: dict[str, Planner] = {}

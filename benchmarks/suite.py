@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import REPO
+from benchmarks import REPO, source_commit
 from executor.metrics import plan_failure_class
 
 CONFIGS = (
@@ -129,7 +129,7 @@ def run_task(task: str, config: str, seed: int, pairs: int | None = None) -> dic
         row = failed_run(task, config, seed, f"crash: {type(e).__name__}: {e}", tier)
     row.update(
         task=Path(task).stem, task_path=str(task), tier=tier, wall_s=time.perf_counter() - t0,
-        commit=_commit(),
+        commit=source_commit(),
     )  # fmt: skip
     return row
 
@@ -552,7 +552,7 @@ def sweep(
             r.update(texts[r["task_path"]])
     doc = {
         "command": command,
-        "commit": _commit(),
+        "commit": source_commit(),
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
         "machine": machine("torch threads 1 per worker"),
         "suite": _rel(Path(tasks[0]).parent) if tasks else "",
@@ -580,22 +580,6 @@ def sweep(
     write_results(out, doc, markdown(doc))
     print(f"[bench] wrote {out}.json and {out}.md ({len(all_runs)} runs)", flush=True)
     return doc
-
-
-def _commit() -> str:
-    """The source's git commit (+ "-dirty" when it has changes), or "" outside a checkout."""
-    import subprocess
-
-    root = REPO
-    try:
-        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, text=True,
-                             capture_output=True, timeout=10).stdout.strip()  # fmt: skip
-        status = ["git", "status", "--porcelain", "-uno", "--", ".", ":!results"]
-        dirty = subprocess.run(status, cwd=root, text=True, capture_output=True, timeout=10)
-        dirty = dirty.stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ""
-    return f"{rev}-dirty" if rev and dirty else rev
 
 
 def main(argv=None) -> int:
