@@ -146,20 +146,13 @@ def estimate_from_files(task, folder, cell=None, seed: int = 0):
 def record(task, folder, seed: int = 0, cell=None) -> Path:
     """The twin's cameras (with their noise model, at `seed`) looking at `task`'s initial
     state -> a depth set in folder."""
-    from twin.cameras import CameraRig, apply_depth_noise
+    from twin.cameras import CameraRig
     from twin.perceive_cameras import _home_data
     from twin.scene import build_scene
 
     scene = build_scene(task, cell)
-    data = _home_data(scene)
     with CameraRig(scene) as rig:
-        depths = []
-        for i, cam in enumerate(rig.cameras):
-            z = rig.depth(data, cam)
-            if cam.noise is not None:
-                z = apply_depth_noise(z, cam, np.random.default_rng([seed, i]))
-            depths.append(z)
-        return write_depth_set(folder, rig.cameras, depths)
+        return write_depth_set(folder, rig.cameras, rig.depth_images(_home_data(scene), seed))
 
 
 def main(argv=None) -> int:

@@ -42,7 +42,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-from twin.cameras import CameraRig, apply_depth_noise, backproject, rms_axial_error
+from twin.cameras import CameraRig, backproject, rms_axial_error
 from twin.scene import Scene, build_scene
 from twin.task import Task
 
@@ -414,23 +414,17 @@ def estimate_object_pose(
     own = rig is None
     rig = CameraRig(scene) if own else rig
     try:
-        given = depths
-        if given is not None and len(given) != len(rig.cameras):
-            raise ValueError(f"{len(given)} depth images for {len(rig.cameras)} cameras")
-        depths, expected = [], []
-        for i, cam in enumerate(rig.cameras):
-            if given is not None:
-                z = np.asarray(given[i], np.float32)
-                if z.shape != (cam.height, cam.width):
-                    raise ValueError(f"camera '{cam.name}': a depth image of {z.shape[1]} x "
-                                     f"{z.shape[0]} px, the camera has {cam.width} x "
-                                     f"{cam.height}")  # fmt: skip
-            else:
-                z = rig.depth(data, cam)
-                if noise:
-                    z = apply_depth_noise(z, cam, np.random.default_rng([seed, i]))
-            depths.append(z)
-            expected.append(rig.depth(data, cam, hide_object=True))
+        if depths is None:
+            depths = rig.depth_images(data, seed, noise)
+        elif len(depths) != len(rig.cameras):
+            raise ValueError(f"{len(depths)} depth images for {len(rig.cameras)} cameras")
+        depths = [np.asarray(z, np.float32) for z in depths]
+        for cam, z in zip(rig.cameras, depths, strict=True):
+            if z.shape != (cam.height, cam.width):
+                raise ValueError(f"camera '{cam.name}': a depth image of {z.shape[1]} x "
+                                 f"{z.shape[0]} px, the camera has {cam.width} x "
+                                 f"{cam.height}")  # fmt: skip
+        expected = [rig.depth(data, cam, hide_object=True) for cam in rig.cameras]
         t_render = time.perf_counter()
         clouds, masks, views = {}, {}, []
         for cam, z, ze in zip(rig.cameras, depths, expected, strict=True):
