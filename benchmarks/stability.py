@@ -18,6 +18,8 @@ from datetime import UTC, datetime
 
 import numpy as np
 
+from benchmarks import source_commit
+
 #: (task, seed): suite runs that lost their object in the twin or in every rehearsal
 #: (results/bench_rehearse3, results/bench_scene3, docs/failures.md)
 CASES = ("suite_easy_12:0", "suite_easy_02:1", "suite_easy_07:1", "suite_medium_11:2",
@@ -37,7 +39,8 @@ def run_case(case: str, ranks: int, strategy: str) -> list[dict]:
     scene = pl.selector._scene  # the scene selection that ranked them
     rows = []
     for rank, ch in enumerate(sel.tuples[:ranks]):
-        g = {k: float(v[0]) for k, v in scene.grip_margins([_as_candidate(ch)]).items()}
+        # a ChosenTuple carries what the margins read (its grasps, strategy and stages)
+        g = {k: float(v[0]) for k, v in scene.grip_margins([ch]).items()}
         row = {"case": case, "rank": rank, "strategy": ch.strategy, "torque": g["torque"],
                "contact_pct": 100 * g["contact_area"]}  # fmt: skip
         try:
@@ -53,15 +56,6 @@ def run_case(case: str, ranks: int, strategy: str) -> list[dict]:
               f"{g['torque']:6.1f} contact {row['contact_pct']:3.0f} % -> {rows[-1]['outcome']}",
               flush=True)  # fmt: skip
     return rows
-
-
-def _as_candidate(ch):
-    """A ChosenTuple as the margins read it (its grasps, strategy and stages)."""
-    from types import SimpleNamespace
-
-    return SimpleNamespace(strategy=ch.strategy, G_pk=np.asarray(ch.G_pk),
-                           G_pl=np.asarray(ch.G_pl),
-                           stages=tuple(_as_candidate(s) for s in ch.stages))  # fmt: skip
 
 
 def summarize(rows: list[dict], target: float) -> dict:
@@ -119,8 +113,6 @@ def markdown(doc: dict) -> str:
 
 
 def main(argv=None) -> int:
-    import subprocess
-
     import torch
 
     from planner.selection.sampler import SceneConfig
@@ -136,8 +128,7 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     rows = [r for c in args.cases for r in run_case(c, args.ranks, args.strategy)]
     target = SceneConfig().stability_margin
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True).stdout.strip() or "unknown"  # fmt: skip
+    commit = source_commit() or "unknown"
     doc = {
         "command": "python -m benchmarks.stability "
         + " ".join(sys.argv[1:] if argv is None else argv),

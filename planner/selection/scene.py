@@ -443,14 +443,23 @@ class SceneSelection(GraspProposals, GraspScreen, Pairing, Reasons, OneArm, Plac
         # direct places after the others: the motion plans into the place and out of it
         # without the straight approach and retreat
         comp = comp - 2.0 * np.array([t.place.direct for t in feas])
-        margins = self.grip_margins(feas)
-        for t, k in zip(feas, range(len(feas)), strict=True):
-            t.grip = {n: float(v[k]) for n, v in margins.items()}
+        # the grip margins: of every tuple when they rank, else of the 10 kept only (0.2 s
+        # for the cup's 182)
         if sc.w_stability > 0:
+            margins = self._set_grip(feas)
             comp = comp - sc.w_stability * stability_penalty(margins["torque"],
                                                              sc.stability_margin)  # fmt: skip
         order = np.argsort(-comp, kind="stable")[:10]
+        if sc.w_stability <= 0:
+            self._set_grip([feas[k] for k in order])
         return [(feas[k], float(travel[k]), float(comp[k])) for k in order]
+
+    def _set_grip(self, tuples) -> dict:
+        """The grip margins of tuples, each one's in its Candidate.grip."""
+        margins = self.grip_margins(tuples)
+        for t, k in zip(tuples, range(len(tuples)), strict=True):
+            t.grip = {n: float(v[k]) for n, v in margins.items()}
+        return margins
 
     def grip_margins(self, tuples) -> dict:
         """planner.selection.stability.tuple_margins of tuples, with the task's object."""

@@ -82,8 +82,9 @@ class Candidate:
     #: (T_world_object at the pick, at the place) when not the task's (a composite's stage)
     objects: tuple | None = None
     stages: tuple = ()  #: a composite's parts (Candidates), in order
-    #: the grip's stability margins when ranked (planner.selection.stability.tuple_margins:
-    #: torque, friction, contact_area)
+    #: the grip's stability margins (planner.selection.stability.tuple_margins: torque,
+    #: friction, contact_area) of a tuple among the 10 ranked first, or of every ranked one
+    #: when SceneConfig.w_stability ranks by them
     grip: dict = field(default_factory=dict)
 
     def chosen(self) -> ChosenTuple:
