@@ -32,7 +32,7 @@ from executor.metrics import PLAN_METRICS
 from executor.rehearse import Rehearser
 from executor.replay import replay_plan
 from planner.api import CONFIGS as API_CONFIGS
-from planner.api import PlanConfig, Planner
+from planner.api import PlanConfig, Planner, perceived_task, perception_scores
 from planner.metrics import travel_bound
 from planner.motion.verify import verify_plan
 from planner.selection import SamplerConfig
@@ -54,7 +54,8 @@ def parse_config(spec: str) -> PlanConfig:
     chosen tuple only, a motion failure counts against Succ). The name of a run's row is the
     whole spec, and means what it meant when the committed rows were measured: `scene` hands
     over (the planner's own default is strategy auto: `sim`, PRESETS, is what `make sim`
-    runs; "sim:w_stability=1" adds to it)."""
+    runs; "sim:w_stability=1" adds to it; "sim:perception=cameras" plans from the object's
+    pose as the cell's depth cameras see it)."""
     name, _, more = spec.partition(":")
     if name in PRESETS:  # a named configuration, with further overrides after it
         spec = PRESETS[name] + ("," + more if more else "")
@@ -62,7 +63,7 @@ def parse_config(spec: str) -> PlanConfig:
     kw, scene_kw = {}, {}
     for item in filter(None, rest.split(",")):
         key, _, val = item.partition("=")
-        if key in ("ik", "strategy"):
+        if key in ("ik", "strategy", "perception"):
             kw[key] = val
             continue
         if key in SCENE_SETTINGS:
@@ -76,7 +77,7 @@ def parse_config(spec: str) -> PlanConfig:
         if key not in ("k", "mcmc", "pairs", "rehearse", "alternatives"):
             raise ValueError(
                 f"configuration '{spec}': unknown setting '{key}' (k, mcmc, pairs, ik, strategy, "
-                f"rehearse, alternatives, {', '.join(SCENE_SETTINGS)})"
+                f"perception, rehearse, alternatives, {', '.join(SCENE_SETTINGS)})"
             )
         try:
             kw[key] = int(val)
@@ -112,7 +113,13 @@ def run_one(planner: Planner, twin: Twin, config: str, seed: int, pairs: int | N
     cfg = replace(parse_config(config), seed=seed)
     if pairs is not None:  # N tuples (the baseline draws its own fixed number)
         cfg = replace(cfg, pairs=pairs)
-    rehearse = Rehearser(twin) if cfg.rehearse else None
+    truth = planner  # the task file's world: the 2 ms verification and the execution
+    perceived = None
+    if cfg.perception == "cameras":  # plan (and rehearse) in the world the cameras saw
+        planner, perceived = _perceived(planner, seed)
+        row.update(perceived)
+    # from the cameras, the rehearsal's twin is built from the plan's estimate (Rehearser)
+    rehearse = Rehearser(twin if perceived is None else None) if cfg.rehearse else None
     res = planner.run(cfg, rehearse=rehearse)
     sel = res.selection
     row["feasible"] = res.feasible
@@ -142,7 +149,7 @@ def run_one(planner: Planner, twin: Twin, config: str, seed: int, pairs: int | N
     )
     bound = travel_bound(plan)
     row.update(traj_bound_rad=bound, traj_bound_ratio=m["traj_delta_rad"] / max(bound, 1e-9))
-    v = verify_plan(plan, planner.scene)
+    v = verify_plan(plan, truth.scene)
     row["succ_pct"] = 100.0 if v.ok else 0.0
     rep = replay_plan(plan, twin)
     row.update(
@@ -157,6 +164,17 @@ def run_one(planner: Planner, twin: Twin, config: str, seed: int, pairs: int | N
     elif not rep.exec_success:
         row["note"] = f"execution: {rep.note}"
     return row
+
+
+def _perceived(planner: Planner, seed: int) -> tuple[Planner, dict]:
+    """A planner for the task as the depth cameras see it at `seed` (planner.api.perceived_task:
+    the object's initial pose registered from two noisy simulated views) and the estimate's
+    row keys: its error against the task file's pose (modulo the object's symmetries)."""
+    task, est = perceived_task(planner.task, seed=seed)
+    sc = perception_scores(planner.task, est)
+    keys = {"perc_pos_err_mm": sc["pos_err_mm"], "perc_angle_err_deg": sc["angle_err_deg"],
+            "perc_fitness": sc["fitness"], "perc_time_s": sc["timings_s"]["total"]}  # fmt: skip
+    return Planner(task, planner.motion, perception=sc), keys
 
 
 def aggregate(name: str, runs: list[dict], **extra) -> dict:

@@ -16,7 +16,9 @@ grip itself. Deterministic: the same plan ends in the same state every time.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+
+import numpy as np
 
 from executor.replay import replay_plan
 from planner.plan import Plan, plan_task
@@ -51,10 +53,17 @@ class Rehearser:
         self._given = twin
 
     def twin_for(self, plan: Plan) -> Twin:
+        """The given twin, else the plan's task; a plan made from the cameras is rehearsed
+        with the object where the cameras saw it (the estimate it carries), never at the
+        task file's pose, which a real cell does not know."""
         if self._given is not None:
             return self._given
         task = plan_task(plan)
         key = str(task.path)
+        if (plan.settings or {}).get("perception") == "cameras":
+            T = np.asarray(plan.scores["perception"]["T_world_object_estimate"], float)
+            task = replace(task, T_world_object_init=T)
+            key += ":" + T.round(9).tobytes().hex()
         if key not in self._twins:
             self._twins[key] = Twin(task)
         return self._twins[key]

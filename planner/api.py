@@ -242,11 +242,17 @@ def _quiet(_msg: str) -> None:
 class Planner:
     """The models, scene and motion planner of one task, loaded once; `run(cfg)` plans."""
 
-    def __init__(self, task, motion: MotionConfig | None = None, selector=None):
-        """task: a built-in task name or a task file path. motion: the motion configuration
-        shared by the selection filter and the motion planner (one instance)."""
+    def __init__(self, task, motion: MotionConfig | None = None, selector=None,
+                 perception: dict | None = None):  # fmt: skip
+        """task: a built-in task name, a task file path or a Task. motion: the motion
+        configuration shared by the selection filter and the motion planner (one instance).
+        perception: where the task's object pose came from the cameras, the estimate's
+        record (perception_scores); every plan then carries it (settings "perception",
+        scores "perception"), so a rehearsal replays it in the world the cameras saw and the
+        final pose counts modulo the object's symmetries."""
         from planner.selection import Selector
 
+        self.perception = perception
         self.motion = motion or MotionConfig()
         self.selector = selector or Selector(task, motion=self.motion)
         ctx = self.selector.ctx
@@ -393,6 +399,9 @@ class Planner:
         scores = sel.plan_scores(rank)
         scores["segments"] = dict(motion.planners)  # segment -> how it was planned
         settings = {"mode": sel.mode, **sel.settings, "strategy": chosen.strategy}
+        if self.perception is not None:
+            settings["perception"] = "cameras"
+            scores["perception"] = dict(self.perception)
         plan = build_plan(self.scene, chosen, motion, seed=seed, settings=settings,
                           scores=scores)  # fmt: skip
         plan.metrics.update(
@@ -462,13 +471,10 @@ def plan(task, cfg: PlanConfig | None = None, log: Log | None = None,
         log(f"[perceive] object from the cameras: fitness {sc['fitness']:.2f}, rmse "
             f"{sc['rmse_mm']:.1f} mm, {sc['timings_s']['total']:.1f} s; against the task "
             f"file {sc['pos_err_mm']:.1f} mm, {sc['angle_err_deg']:.1f} deg")  # fmt: skip
-    res = Planner(task, cfg.motion).run(cfg, log, rehearse)
-    if est is not None:
+        res = Planner(task, cfg.motion, perception=sc).run(cfg, log, rehearse)
         res.perception = est
-        if res.plan is not None:
-            res.plan.scores["perception"] = sc
-            res.plan.settings["perception"] = "cameras"
-    return res
+        return res
+    return Planner(task, cfg.motion).run(cfg, log, rehearse)
 
 
 def select(task, cfg: PlanConfig | None = None, log: Log | None = None, planner=None):

@@ -154,6 +154,10 @@ def test_config_overrides_are_parsed_and_bad_ones_refused():
         parse_config("full:speed=2")
     with pytest.raises(ValueError, match="mode must be one of"):
         parse_config("fastest")
+    c = parse_config("sim:perception=cameras")
+    assert (c.mode, c.perception, c.strategy, c.rehearse) == ("scene", "cameras", "auto", 3)
+    with pytest.raises(ValueError, match="perception must be one of"):
+        parse_config("sim:perception=lidar")
 
 
 def test_paired_compares_only_the_runs_both_configurations_planned():

@@ -48,3 +48,24 @@ def test_the_recording_shows_what_the_cameras_saw(from_cameras, tmp_path):
 def test_an_unknown_perception_is_refused():
     with pytest.raises(ValueError, match="perception must be one of"):
         PlanConfig(perception="lidar")
+
+
+def test_a_plan_from_the_cameras_is_rehearsed_where_the_cameras_saw_the_object(from_cameras):
+    """The rehearsal's twin starts the object at the plan's estimate, not at the task file's
+    pose (a real cell knows only the estimate); a plan from the file's pose keeps the file's."""
+    import dataclasses
+
+    from executor.rehearse import Rehearser
+    from twin.task import load_task
+
+    _, p = from_cameras
+    T_est = np.array(p.scores["perception"]["T_world_object_estimate"])
+    T_file = load_task("cup").T_world_object_init
+    assert not np.allclose(T_est, T_file)  # the estimate is off by a fraction of a millimetre
+    tw = Rehearser().twin_for(p)
+    assert np.allclose(tw.scene.task.T_world_object_init, T_est)
+    r = Rehearser()(p)
+    assert r.ok, r.reason
+    truth = dataclasses.replace(p, settings={k: v for k, v in p.settings.items()
+                                             if k != "perception"})  # fmt: skip
+    assert np.allclose(Rehearser().twin_for(truth).scene.task.T_world_object_init, T_file)
