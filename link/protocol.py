@@ -1,8 +1,9 @@
 """The executor <-> robot protocol (docs/protocol.md): one codec for every side.
 
-High-rate messages (servo setpoints, robot state) use a fixed little-endian binary layout
-with a version byte and a message-type byte; low-rate ones (gripper commands, info, world
-objects) are UTF-8 JSON carrying the same version. docs/protocol.md documents every byte.
+High-rate messages (servo setpoints, robot state) and depth camera frames use a
+little-endian binary layout with a version byte and a message-type byte; low-rate ones
+(gripper commands, info, world objects, camera info) are UTF-8 JSON carrying the same
+version. docs/protocol.md documents every byte.
 
 Every receiver validates with the functions here: size, version, type, finite values,
 joint limits and step size. A message that fails raises `ProtocolError` whose `fault` is
@@ -25,6 +26,7 @@ PERIOD_S = 0.002  #: [s] nominal servo and state period (500 Hz)
 
 MSG_SERVO = 1
 MSG_STATE = 2
+MSG_DEPTH = 3
 SERVO_END = 1 << 0  #: servo flag: last setpoint of the session (apply it, then hold; no fault)
 
 #: servo: version u8, type u8, flags u16, session u32, seq u64, t f64, q 6*f64, qd 6*f64
@@ -36,6 +38,13 @@ SERVO_FMT = struct.Struct("<BBHIQd6d6d")
 STATE_FMT = struct.Struct("<BBHIQdQd6d6ddIIIIII")
 SERVO_SIZE = SERVO_FMT.size  # 120
 STATE_SIZE = STATE_FMT.size  # 168
+#: depth frame header: version u8, type u8, flags u16, seq u64, t f64, width u16,
+#: height u16, depth_scale f64; then height * width u16 pixels, row-major (0: no depth)
+DEPTH_FMT = struct.Struct("<BBHQdHHd")
+DEPTH_HEADER_SIZE = DEPTH_FMT.size  # 32
+DEPTH_MAX_PX = 4096  #: [px] the largest width or height of a depth frame
+DEPTH_SIMULATED = 1 << 0  #: depth flag: rendered by the twin (with its noise model), no camera
+CAMERA_INFO_MAX = 4096  #: [bytes] the largest camera info message
 
 
 class Fault(enum.IntFlag):
@@ -55,6 +64,7 @@ class Fault(enum.IntFlag):
     CLAMPED = 1 << 11  #: a setpoint was clamped before it was applied (bridges)
     FOREIGN = 1 << 12  #: a message not of the owning session was dropped (foreign_faults only)
     HOLD_COMMAND = 1 << 13  #: an explicit hold command ended the session
+    BAD_CAMERA = 1 << 14  #: a depth frame or camera info with bad dimensions, scale or fields
 
 
 #: faults that come from a message that was dropped (never applied)
@@ -422,6 +432,160 @@ def decode_objects(buf: bytes) -> tuple[float, dict[str, tuple[np.ndarray, np.nd
         raise ProtocolError(Fault.BAD_TYPE, f"objects: malformed ({e})") from None
 
 
+# --- depth camera frames (binary) and camera info (JSON) ----------------------------------
+@dataclass(frozen=True)
+class DepthFrame:
+    """One depth image of a camera, in depth units: metres = depth * scale (0: no depth)."""
+
+    seq: int  #: frame number (u64), +1 per frame of the camera
+    t: float  #: [s] capture time (the publisher's wall clock, Unix time)
+    scale: float  #: [m] per depth unit, in (0, 1)
+    depth: np.ndarray  #: (height, width) uint16
+    flags: int = 0  #: DEPTH_SIMULATED or 0 (other bits reserved, 0)
+
+    @property
+    def width(self) -> int:
+        return int(self.depth.shape[1])
+
+    @property
+    def height(self) -> int:
+        return int(self.depth.shape[0])
+
+
+def encode_depth(f: DepthFrame) -> bytes:
+    """The frame's header and its pixels; ValueError for an image that is not 2-D uint16 of
+    1 … DEPTH_MAX_PX pixels a side."""
+    a = np.asarray(f.depth)
+    if a.ndim != 2 or a.dtype != np.uint16:
+        raise ValueError(f"depth: needs a 2-D uint16 image, got {a.dtype} of shape {a.shape}")
+    h, w = a.shape
+    if not (1 <= w <= DEPTH_MAX_PX and 1 <= h <= DEPTH_MAX_PX):
+        raise ValueError(f"depth: {w} x {h} px, each side must be in [1, {DEPTH_MAX_PX}]")
+    head = DEPTH_FMT.pack(VERSION, MSG_DEPTH, f.flags, f.seq, f.t, w, h, f.scale)
+    return head + np.ascontiguousarray(a, dtype="<u2").tobytes()
+
+
+def decode_depth(buf: bytes) -> DepthFrame:
+    """Decode and check size, version, type, dimensions, finiteness and the depth scale.
+    Raises ProtocolError."""
+    n = len(buf)
+    if n < DEPTH_HEADER_SIZE:
+        raise ProtocolError(
+            Fault.BAD_SIZE, f"depth: {n} bytes, shorter than its {DEPTH_HEADER_SIZE}-byte header"
+        )
+    if buf[0] != VERSION:
+        raise ProtocolError(Fault.BAD_VERSION, f"depth: version {buf[0]}, expected {VERSION}")
+    if buf[1] != MSG_DEPTH:
+        raise ProtocolError(Fault.BAD_TYPE, f"depth: type {buf[1]}, expected {MSG_DEPTH}")
+    _, _, flags, seq, t, w, h, scale = DEPTH_FMT.unpack_from(buf)
+    if not (1 <= w <= DEPTH_MAX_PX and 1 <= h <= DEPTH_MAX_PX):
+        raise ProtocolError(
+            Fault.BAD_CAMERA, f"depth: {w} x {h} px, each side must be in [1, {DEPTH_MAX_PX}]"
+        )
+    size = DEPTH_HEADER_SIZE + 2 * w * h
+    if n != size:
+        raise ProtocolError(Fault.BAD_SIZE, f"depth: {n} bytes, expected {size} for {w} x {h} px")
+    if not (math.isfinite(t) and math.isfinite(scale)):
+        raise ProtocolError(Fault.NOT_FINITE, "depth: non-finite t or depth scale")
+    if not 0.0 < scale < 1.0:
+        raise ProtocolError(Fault.BAD_CAMERA, f"depth: depth scale {scale!r} m outside (0, 1)")
+    a = np.frombuffer(buf, dtype="<u2", offset=DEPTH_HEADER_SIZE).reshape(h, w)
+    return DepthFrame(seq=seq, t=t, scale=scale, depth=a.astype(np.uint16), flags=flags)
+
+
+@dataclass(frozen=True)
+class CameraInfo:
+    """Answer of the `<prefix>/camera/<name>/info` queryable: the camera's intrinsics, its
+    optical frame in the world (x right, y down, z forward), its range and its noise."""
+
+    name: str
+    width: int  #: [px]
+    height: int  #: [px]
+    fx: float  #: [px]
+    fy: float  #: [px]
+    cx: float  #: [px]
+    cy: float  #: [px]
+    pos: tuple  #: (3,) [m] the optical centre in the world
+    quat: tuple  #: (4,) wxyz, the optical frame in the world
+    min_depth_m: float  #: depth outside [min, max] is no depth
+    max_depth_m: float
+    noise: str | dict | None = "d435"  #: a noise model's name, its parameters, None: exact
+
+
+_INFO_NUMBERS = ("fx", "fy", "cx", "cy", "min_depth_m", "max_depth_m")
+
+
+def encode_camera_info(c: CameraInfo) -> bytes:
+    d = {"v": VERSION, "camera": c.name, "width": int(c.width), "height": int(c.height)}
+    d.update({k: float(getattr(c, k)) for k in _INFO_NUMBERS})
+    d.update(pos=[float(x) for x in c.pos], quat=[float(x) for x in c.quat], noise=c.noise)
+    return json.dumps(d).encode()
+
+
+def _finite(x) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def decode_camera_info(buf: bytes) -> CameraInfo:
+    """Decode and check the fields' types and ranges. Raises ProtocolError."""
+    if len(buf) > CAMERA_INFO_MAX:
+        raise ProtocolError(
+            Fault.BAD_SIZE, f"camera info: {len(buf)} bytes, at most {CAMERA_INFO_MAX}"
+        )
+    try:
+        d = json.loads(buf)
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        raise ProtocolError(Fault.BAD_TYPE, "camera info: not JSON") from None
+    if not isinstance(d, dict):
+        raise ProtocolError(Fault.BAD_TYPE, "camera info: not a JSON object")
+    if d.get("v") != VERSION:
+        raise ProtocolError(Fault.BAD_VERSION, f"camera info: version {d.get('v')!r}")
+    fields = ("camera", "width", "height", *_INFO_NUMBERS, "pos", "quat")
+    missing = [k for k in fields if k not in d]
+    if missing:
+        raise ProtocolError(Fault.BAD_TYPE, f"camera info: no '{missing[0]}'")
+    name = d["camera"]
+    if not isinstance(name, str) or not name or not name.replace("_", "").isalnum():
+        raise ProtocolError(Fault.BAD_CAMERA, f"camera info: bad camera name {name!r}")
+    what = f"camera info '{name}'"
+    for k in ("width", "height"):
+        x = d[k]
+        if not isinstance(x, int) or isinstance(x, bool) or not 1 <= x <= DEPTH_MAX_PX:
+            raise ProtocolError(
+                Fault.BAD_CAMERA, f"{what}: {k} {x!r}, expected an integer in [1, {DEPTH_MAX_PX}]"
+            )
+    for k in (*_INFO_NUMBERS, "pos", "quat"):
+        xs = d[k] if k in ("pos", "quat") else [d[k]]
+        n = {"pos": 3, "quat": 4}.get(k, 1)
+        if not isinstance(xs, list) or len(xs) != n:
+            raise ProtocolError(Fault.BAD_CAMERA, f"{what}: {k} must be {n} numbers")
+        for x in xs:
+            if isinstance(x, float) and not math.isfinite(x):
+                raise ProtocolError(Fault.NOT_FINITE, f"{what}: {k} is not finite")
+            if not _finite(x):
+                raise ProtocolError(Fault.BAD_CAMERA, f"{what}: {k} {x!r} is not a number")
+    if d["fx"] <= 0 or d["fy"] <= 0:
+        raise ProtocolError(Fault.BAD_CAMERA, f"{what}: fx, fy must be positive")
+    if not 0 < d["min_depth_m"] < d["max_depth_m"]:
+        raise ProtocolError(Fault.BAD_CAMERA, f"{what}: needs 0 < min_depth_m < max_depth_m")
+    if math.hypot(*d["quat"]) < 1e-9:
+        raise ProtocolError(Fault.BAD_CAMERA, f"{what}: quat is zero")
+    noise = d.get("noise")
+    ok = noise is None or (isinstance(noise, str) and 0 < len(noise) <= 32)
+    ok = ok or (
+        isinstance(noise, dict) and all(_finite(x) or isinstance(x, bool) for x in noise.values())
+    )
+    if not ok:
+        raise ProtocolError(
+            Fault.BAD_CAMERA, f"{what}: noise {noise!r}, expected a name, null or numbers"
+        )
+    return CameraInfo(
+        name, d["width"], d["height"], *(float(d[k]) for k in _INFO_NUMBERS[:4]),
+        pos=tuple(float(x) for x in d["pos"]), quat=tuple(float(x) for x in d["quat"]),
+        min_depth_m=float(d["min_depth_m"]), max_depth_m=float(d["max_depth_m"]), noise=noise,
+    )  # fmt: skip
+
+
 # --- key expressions ------------------------------------------------------------------------
 def key(prefix: str, arm: str, what: str) -> str:
     """`<prefix>/<arm>/<what>` with what in servo, gripper, hold, state, info, alive."""
@@ -434,6 +598,11 @@ def executor_alive_key(prefix: str) -> str:
 
 def objects_key(prefix: str) -> str:
     return f"{prefix}/world/objects"
+
+
+def camera_key(prefix: str, camera: str, what: str) -> str:
+    """`<prefix>/camera/<camera>/<what>` with what in depth (frames), info (queryable)."""
+    return f"{prefix}/camera/{camera}/{what}"
 
 
 def describe_faults(bits: int) -> str:

@@ -12,6 +12,9 @@ import json
 import zenoh
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+#: where a depth camera publisher listens by default (twin.depth_stream): apart from the
+#: robot side (7447) and a second bridge (7448, docs/deploy.md) on the same machine
+DEFAULT_CAMERA_ENDPOINT = "tcp/127.0.0.1:7450"
 DEFAULT_LEASE_MS = 1000  #: [ms] set on every node whose loss must be noticed
 
 

@@ -43,6 +43,21 @@ INDEX = "cameras.yaml"
 DEPTH_SCALE = 0.001  #: [m] per unit: RealSense's default depth unit
 
 
+def to_units(z, scale: float = DEPTH_SCALE) -> np.ndarray:
+    """A depth image [m] -> uint16 depth units of `scale` [m] (rounded; NaN and beyond the
+    16 bits: 0, no depth)."""
+    units = np.round(np.nan_to_num(np.asarray(z, float), nan=0.0) / scale)
+    units[(units < 0) | (units > 65535)] = 0
+    return units.astype(np.uint16)
+
+
+def to_metres(units, scale: float, cam: CameraConfig) -> np.ndarray:
+    """Depth units -> a depth image [m], float32, 0 outside the camera's range."""
+    z = np.asarray(units).astype(np.float32) * np.float32(scale)
+    z[(z < cam.min_depth_m) | (z > cam.max_depth_m)] = 0.0
+    return z
+
+
 def write_depth_set(folder, cameras, depths, scale: float = DEPTH_SCALE) -> Path:
     """cameras (CameraConfig) and their depth images [m] -> folder/cameras.yaml and one
     16-bit PNG each (rounded to `scale`; beyond the 16 bits: 0, no depth). Each file is
@@ -54,10 +69,8 @@ def write_depth_set(folder, cameras, depths, scale: float = DEPTH_SCALE) -> Path
     folder = Path(folder)
     index = {"depth_scale": float(scale), "cameras": {}}
     for cam, z in zip(cameras, depths, strict=True):
-        units = np.round(np.nan_to_num(np.asarray(z, float), nan=0.0) / scale)
-        units[(units < 0) | (units > 65535)] = 0
         buf = io.BytesIO()
-        Image.fromarray(units.astype(np.uint16)).save(buf, format="PNG")
+        Image.fromarray(to_units(z, scale)).save(buf, format="PNG")
         atomic_write(folder / f"{cam.name}.png", buf.getvalue())
         T = cam.T_world_cam
         index["cameras"][cam.name] = {
@@ -75,6 +88,13 @@ def write_depth_set(folder, cameras, depths, scale: float = DEPTH_SCALE) -> Path
 def read_depth_set(folder) -> tuple[tuple[CameraConfig, ...], list[np.ndarray]]:
     """folder -> (cameras, depth images [m], float32, 0 where there is none); ValueError
     with one line naming the file and what is wrong."""
+    cameras, units, scale = read_depth_units(folder)
+    return cameras, [to_metres(u, scale, c) for c, u in zip(cameras, units, strict=True)]
+
+
+def read_depth_units(folder) -> tuple[tuple[CameraConfig, ...], list[np.ndarray], float]:
+    """folder -> (cameras, the images as stored: uint16 depth units, the depth scale [m]
+    per unit); checked as read_depth_set says."""
     from PIL import Image, UnidentifiedImageError
 
     folder = Path(folder)
@@ -97,7 +117,7 @@ def read_depth_set(folder) -> tuple[tuple[CameraConfig, ...], list[np.ndarray]]:
     if isinstance(scale, bool) or not isinstance(scale, int | float) or not 0 < scale < 1:
         raise ValueError(f"{path}: field 'depth_scale' must be a number in (0, 1) m, got "
                          f"{scale!r}")  # fmt: skip
-    cameras, depths = [], []
+    cameras, units = [], []
     for name, entry in raw["cameras"].items():
         if not isinstance(entry, dict) or "depth" not in entry:
             raise ValueError(f"{path}: camera '{name}' needs a 'depth' image file")
@@ -123,36 +143,62 @@ def read_depth_set(folder) -> tuple[tuple[CameraConfig, ...], list[np.ndarray]]:
         if a.shape != (cam.height, cam.width):
             raise ValueError(f"{img}: {a.shape[1]} x {a.shape[0]} px, camera '{name}' is "
                              f"{cam.width} x {cam.height}")  # fmt: skip
-        z = a.astype(np.float32) * np.float32(scale)
-        z[(z < cam.min_depth_m) | (z > cam.max_depth_m)] = 0.0
         cameras.append(cam)
-        depths.append(z)
-    return tuple(cameras), depths
+        units.append(a if a.dtype == np.uint16 else to_units(a, 1.0))
+    return tuple(cameras), units, float(scale)
 
 
 def estimate_from_files(task, folder, cell=None, seed: int = 0):
     """The object's pose from a depth set (twin.perceive_cameras.PoseEstimate): the task's
     cell with the set's cameras, the expected depth of the known cell rendered from them."""
+    cameras, depths = read_depth_set(folder)
+    return estimate_from_depths(task, cameras, depths, cell, seed)
+
+
+def estimate_from_depths(task, cameras, depths, cell=None, seed: int = 0):
+    """The object's pose from cameras (CameraConfig) and their depth images [m] as
+    read_depth_set returns them (from files or from Zenoh, twin.depth_stream)."""
     from twin.cell import load_cell
     from twin.perceive_cameras import estimate_object_pose
     from twin.scene import build_scene
 
-    cameras, depths = read_depth_set(folder)
     cell = cell or load_cell()
-    scene = build_scene(task, replace(cell, cameras=cameras))
-    return estimate_object_pose(scene, seed=seed, depths=depths)
+    scene = build_scene(task, replace(cell, cameras=tuple(cameras)))
+    return estimate_object_pose(scene, seed=seed, depths=list(depths))
 
 
-def record(task, folder, seed: int = 0, cell=None) -> Path:
-    """The twin's cameras (with their noise model, at `seed`) looking at `task`'s initial
-    state -> a depth set in folder."""
+def render_depths(task, seed: int = 0, cell=None):
+    """(cameras, depth images [m]): the twin's cameras (with their noise model, at `seed`)
+    looking at `task`'s initial state."""
     from twin.cameras import CameraRig
     from twin.perceive_cameras import _home_data
     from twin.scene import build_scene
 
     scene = build_scene(task, cell)
     with CameraRig(scene) as rig:
-        return write_depth_set(folder, rig.cameras, rig.depth_images(_home_data(scene), seed))
+        return rig.cameras, rig.depth_images(_home_data(scene), seed)
+
+
+def record(task, folder, seed: int = 0, cell=None) -> Path:
+    """The twin's cameras (with their noise model, at `seed`) looking at `task`'s initial
+    state -> a depth set in folder."""
+    return write_depth_set(folder, *render_depths(task, seed, cell))
+
+
+def report_estimate(task, est) -> str:
+    """The estimate's lines for the command lines: the pose, its fit and its distance from
+    the task file's initial pose."""
+    from twin.perceive_cameras import object_symmetries, pose_errors
+    from twin.task import load_task
+
+    T = est.T_world_object
+    task = load_task(task)
+    e_pos, e_ang = pose_errors(T, task.T_world_object_init, object_symmetries(task))
+    return (
+        f"object at ({T[0, 3]:.4f}, {T[1, 3]:.4f}, {T[2, 3]:.4f}) m, fitness {est.fitness:.2f}, "
+        f"rmse {1000 * est.rmse_m:.1f} mm, {len(est.clouds['object'])} points\n"
+        f"{1000 * e_pos:.1f} mm and {e_ang:.1f} deg from the task file's initial pose"
+    )
 
 
 def main(argv=None) -> int:
@@ -177,16 +223,7 @@ def main(argv=None) -> int:
     except (ValueError, TaskError, CellConfigError, RuntimeError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    from twin.perceive_cameras import object_symmetries, pose_errors
-    from twin.task import load_task
-
-    T = est.T_world_object
-    print(f"object at ({T[0, 3]:.4f}, {T[1, 3]:.4f}, {T[2, 3]:.4f}) m, fitness "
-          f"{est.fitness:.2f}, rmse {1000 * est.rmse_m:.1f} mm, "
-          f"{len(est.clouds['object'])} points")  # fmt: skip
-    task = load_task(args.task)
-    e_pos, e_ang = pose_errors(T, task.T_world_object_init, object_symmetries(task))
-    print(f"{1000 * e_pos:.1f} mm and {e_ang:.1f} deg from the task file's initial pose")
+    print(report_estimate(args.task, est))
     return 0
 
 

@@ -140,3 +140,111 @@ def test_info_and_objects_round_trip():
         P.Info.decode(b'{"v": 1}')
     assert P.describe_faults(P.Fault.BAD_SIZE | P.Fault.NOT_FINITE) == "BAD_SIZE|NOT_FINITE"
     assert P.describe_faults(0) == "none"
+
+
+# --- depth frames and camera info ---------------------------------------------------------
+def _depth_frame(w=5, h=3):
+    depth = (np.arange(w * h, dtype=np.uint16) * 1000).reshape(h, w)
+    depth[0, 0], depth[-1, -1] = 0, 65535
+    return P.DepthFrame(seq=42, t=1767000000.25, scale=0.001, depth=depth, flags=P.DEPTH_SIMULATED)
+
+
+def test_depth_round_trip_and_layout():
+    f = _depth_frame()
+    buf = P.encode_depth(f)
+    assert P.DEPTH_HEADER_SIZE == 32 and len(buf) == 32 + 2 * 5 * 3
+    assert buf[0] == P.VERSION and buf[1] == P.MSG_DEPTH == 3
+    # documented offsets (docs/protocol.md)
+    assert struct.unpack_from("<H", buf, 2)[0] == P.DEPTH_SIMULATED
+    assert struct.unpack_from("<Q", buf, 4)[0] == 42
+    assert struct.unpack_from("<d", buf, 12)[0] == 1767000000.25
+    assert struct.unpack_from("<HH", buf, 20) == (5, 3)
+    assert struct.unpack_from("<d", buf, 24)[0] == 0.001
+    assert struct.unpack_from("<3H", buf, 32 + 2 * 5) == (5000, 6000, 7000)  # row 1, x 0..2
+    back = P.decode_depth(buf)
+    assert (back.seq, back.t, back.scale, back.flags) == (42, f.t, 0.001, P.DEPTH_SIMULATED)
+    assert (back.width, back.height) == (5, 3) and back.depth.dtype == np.uint16
+    np.testing.assert_array_equal(back.depth, f.depth)
+    back.depth[0, 0] = 1  # a copy of its own, writable
+    with pytest.raises(ValueError, match="uint16"):
+        P.encode_depth(P.DepthFrame(1, 0.0, 0.001, f.depth.astype(np.float32)))
+    with pytest.raises(ValueError, match="4096"):
+        P.encode_depth(P.DepthFrame(1, 0.0, 0.001, np.zeros((1, 5000), np.uint16)))
+
+
+def _with(buf, offset, fmt, value):
+    return buf[:offset] + struct.pack(fmt, value) + buf[offset + struct.calcsize(fmt) :]
+
+
+@pytest.mark.parametrize(
+    "mutate,fault,match",
+    [
+        (lambda b: b[:-1], P.Fault.BAD_SIZE, "expected 62"),
+        (lambda b: b + b"\0\0", P.Fault.BAD_SIZE, "expected 62"),
+        (lambda b: b[:20], P.Fault.BAD_SIZE, "header"),
+        (lambda b: b"", P.Fault.BAD_SIZE, "header"),
+        (lambda b: bytes([2]) + b[1:], P.Fault.BAD_VERSION, "version 2"),
+        (lambda b: b[:1] + bytes([P.MSG_STATE]) + b[2:], P.Fault.BAD_TYPE, "type 2"),
+        (lambda b: _with(b, 20, "<H", 0), P.Fault.BAD_CAMERA, "0 x 3"),
+        (lambda b: _with(b, 22, "<H", 5000), P.Fault.BAD_CAMERA, "5 x 5000"),
+        (lambda b: _with(b, 20, "<H", 6), P.Fault.BAD_SIZE, "for 6 x 3"),
+        (lambda b: _with(b, 12, "<d", float("nan")), P.Fault.NOT_FINITE, "t"),
+        (lambda b: _with(b, 24, "<d", float("inf")), P.Fault.NOT_FINITE, "scale"),
+        (lambda b: _with(b, 24, "<d", 0.0), P.Fault.BAD_CAMERA, "outside"),
+        (lambda b: _with(b, 24, "<d", -0.001), P.Fault.BAD_CAMERA, "outside"),
+        (lambda b: _with(b, 24, "<d", 1.0), P.Fault.BAD_CAMERA, "outside"),
+    ],
+)
+def test_decode_depth_rejects(mutate, fault, match):
+    buf = mutate(P.encode_depth(_depth_frame()))
+    with pytest.raises(P.ProtocolError, match=match) as e:
+        P.decode_depth(buf)
+    assert e.value.fault == fault
+
+
+def _camera_info(**kw):
+    d = dict(name="front", width=848, height=480, fx=446.8, fy=446.8, cx=424.0, cy=240.0,
+             pos=(0.0, 1.15, 0.5), quat=(0.1, -0.2, 0.7, 0.6), min_depth_m=0.28,
+             max_depth_m=3.0, noise="d435")  # fmt: skip
+    d.update(kw)
+    return P.CameraInfo(**d)
+
+
+def test_camera_info_round_trip_and_rejects():
+    for info in (_camera_info(), _camera_info(noise=None), _camera_info(noise={"dropout": 0.1})):
+        buf = P.encode_camera_info(info)
+        assert json.loads(buf)["v"] == P.VERSION and json.loads(buf)["camera"] == "front"
+        assert P.decode_camera_info(buf) == info
+    good = json.loads(P.encode_camera_info(_camera_info()))
+
+    def edit(**kw):
+        d = {k: v for k, v in {**good, **kw}.items() if v is not ...}
+        return json.dumps(d).encode()
+
+    bad = [
+        (b"not json", P.Fault.BAD_TYPE),
+        (b"[1]", P.Fault.BAD_TYPE),
+        (b" " * 5000, P.Fault.BAD_SIZE),
+        (edit(v=2), P.Fault.BAD_VERSION),
+        (edit(fx=...), P.Fault.BAD_TYPE),
+        (edit(camera="a/b"), P.Fault.BAD_CAMERA),
+        (edit(width=0), P.Fault.BAD_CAMERA),
+        (edit(height=480.5), P.Fault.BAD_CAMERA),
+        (edit(fx=-1.0), P.Fault.BAD_CAMERA),
+        (edit(cy="240"), P.Fault.BAD_CAMERA),
+        (edit(pos=[0.0, 1.0]), P.Fault.BAD_CAMERA),
+        (edit(quat=[0, 0, 0, 0]), P.Fault.BAD_CAMERA),
+        (edit(min_depth_m=3.0), P.Fault.BAD_CAMERA),
+        (edit(noise=5), P.Fault.BAD_CAMERA),
+        (edit(noise={"dropout": "many"}), P.Fault.BAD_CAMERA),
+        (P.encode_camera_info(_camera_info()).replace(b"446.8", b"NaN", 1), P.Fault.NOT_FINITE),
+    ]
+    for buf, fault in bad:
+        with pytest.raises(P.ProtocolError) as e:
+            P.decode_camera_info(buf)
+        assert e.value.fault == fault, buf
+
+
+def test_camera_keys():
+    assert P.camera_key("bicell", "front", "depth") == "bicell/camera/front/depth"
+    assert P.camera_key("cell2", "back", "info") == "cell2/camera/back/info"
