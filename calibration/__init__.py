@@ -7,5 +7,7 @@
 - servo identification: `python -m calibration excite` streams a small excitation and logs
   commanded vs measured joints (calibration.excite), `python -m calibration servo RUN` fits
   each joint's response (calibration.servo_fit) and writes the cell config's `servo:` section;
+- camera extrinsics: `python -m calibration camera NAME` measures a depth camera's pose from
+  a ball one arm holds, on the twin (calibration.camera), and writes its `cameras:` entry;
 - `python -m benchmarks.calib`: both on the twin -> results/calibration_bench.*.
 """

@@ -1,4 +1,4 @@
-"""`python -m calibration collect|solve|excite|servo` (docs/calibration.md).
+"""`python -m calibration collect|solve|excite|servo|camera` (docs/calibration.md).
 
 Exit codes: 0 done, 1 stopped by the robot side, 2 bad input (one line on stderr; no file
 changed), 3 no robot answering.
@@ -157,6 +157,9 @@ def main(argv=None) -> int:
     from calibration.servo_cli import add_servo_parsers
 
     add_servo_parsers(sub)
+    from calibration.camera_cli import add_camera_parser
+
+    add_camera_parser(sub)
     args = ap.parse_args(argv)
     return args.fn(args)
 

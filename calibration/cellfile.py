@@ -2,10 +2,10 @@
 
 The YAML goes through ruamel.yaml's round trip (comments, key order, flow style and the
 numbers' spelling kept): only the values that change are rewritten (the other arm's
-base_pos/base_quat, or the top-level `servo:` section), each with a comment naming the
-change. The new text is validated by twin.cell.load_cell before it replaces the file; the
-previous file is kept beside it as `<name>.bak-<UTC stamp>`. The rename is atomic: a reader
-sees the old config or the new one.
+base_pos/base_quat, a camera's pos/quat, or the top-level `servo:` section), each with a
+comment naming the change. The new text is validated by twin.cell.load_cell before it
+replaces the file; the previous file is kept beside it as `<name>.bak-<UTC stamp>`. The
+rename is atomic: a reader sees the old config or the new one.
 """
 
 from __future__ import annotations
@@ -83,6 +83,33 @@ def set_base_text(text: str, arm: str, pos, quat_wxyz, note: str) -> str:
     return _dump(doc)
 
 
+def set_camera_text(text: str, name: str, pos, quat_wxyz, note: str) -> str:
+    """The cell config text with cameras.<name>.pos / quat replaced (a look_at is replaced by
+    the quat in its place). With no `cameras:` section (the default cameras), the section is
+    written out with the defaults and this camera's new pose."""
+    from twin.camera_section import DEFAULT_RAW
+
+    doc = _load(text)
+    cams = doc.get("cameras")
+    if cams is None:
+        cams = CommentedMap()
+        for k, v in DEFAULT_RAW.items():
+            cams[k] = CommentedMap((kk, _flow(list(vv))) for kk, vv in v.items())
+        doc["cameras"] = cams
+    if not isinstance(cams, CommentedMap) or not isinstance(cams.get(name), CommentedMap):
+        raise CellWriteError(f"no 'cameras: {name}:' block")
+    block = cams[name]
+    block["pos"] = _flow(_numbers(pos))
+    if "look_at" in block:
+        block.insert(list(block).index("look_at"), "quat", _flow(_numbers(quat_wxyz)))
+        del block["look_at"]
+    else:
+        block["quat"] = _flow(_numbers(quat_wxyz))
+    for key in ("pos", "quat"):
+        block.yaml_add_eol_comment(f"# {note}", key)
+    return _dump(doc)
+
+
 def set_section_text(text: str, key: str, value: dict, comment: str) -> str:
     """The text with the top-level section `key:` set to value (a mapping of one-line
     entries), replaced in place or appended."""
@@ -150,3 +177,48 @@ def write_servo(path: Path, joints: dict, note: str, now: datetime | None = None
                 raise CellWriteError(f"servo.{name} does not read back")
 
     return replace_cell(path, text, check, now)
+
+
+def _write_new(path: Path, text: str, check) -> None:
+    """Write a cell config at a path that does not exist yet: validated, then renamed."""
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise CellWriteError(f"{path.parent}: no such folder")
+    tmp = path.with_name(f".{path.name}.new{os.getpid()}")
+    try:
+        tmp.write_text(text)
+        try:
+            cell = load_cell(tmp)
+        except CellConfigError as e:
+            raise CellWriteError(f"the updated config would not load: {e}") from None
+        check(cell)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_camera(
+    path: Path,
+    name: str,
+    T_world_cam: np.ndarray,
+    note: str,
+    out: Path | None = None,
+    now: datetime | None = None,
+) -> Path | None:
+    """Set cameras.<name>'s optical frame (pos, quat) from the cell config at path, written to
+    out (default: path itself). Returns the backup of the file replaced (None: out is new)."""
+    from calibration.rigid import quat_wxyz
+
+    pos, quat = T_world_cam[:3, 3], quat_wxyz(T_world_cam[:3, :3])
+    text = set_camera_text(Path(path).read_text(), name, pos, quat, note)
+
+    def check(cell: CellConfig) -> None:
+        cam = next((c for c in cell.cameras if c.name == name), None)
+        if cam is None or not np.allclose(cam.T_world_cam, T_world_cam, atol=1e-8):
+            raise CellWriteError(f"the written pose of camera '{name}' does not read back")
+
+    target = Path(path) if out is None else Path(out)
+    if target.exists():
+        return replace_cell(target, text, check, now)
+    _write_new(target, text, check)
+    return None
