@@ -25,6 +25,7 @@ from planner.grasp.data import DataConfig, generate, objects
 from planner.grasp.labels import GraspLabeler
 from planner.grasp.metrics import auroc, coverage
 from planner.grasp.objects import GraspObject, task_objects
+from planner.grasp.partial import view_cloud
 from planner.grasp.physics import PhysicsChecker
 from planner.grasp.prior import CHECKPOINTS, Discriminator, GraspPrior
 from twin.files import machine, write_results
@@ -51,6 +52,7 @@ def eval_object(prior, disc, obj: GraspObject, cloud, ref_T, lab_T, lab_y, n, se
     phys = PhysicsChecker(obj).check(T[sel], L.width_pre[sel])
     ok = np.array([r.ok for r in phys])
     out = {
+        "points": len(cloud),
         "sample_200_s": dt,
         "top50_physics_precision": float(ok[: len(top)].mean()),
         "top50_geometric_precision": float(L.ok[top].mean()),
@@ -67,6 +69,30 @@ def eval_object(prior, disc, obj: GraspObject, cloud, ref_T, lab_T, lab_y, n, se
         out["lab_conf"] = disc.score(cloud, lab_T)
         out["lab_y"] = lab_y
     return out
+
+
+CLOUDS = ("full", "1view", "2views")  #: the clouds the prior is given (--clouds)
+CLOUD_NAMES = {"full": "full surface", "1view": "1 view", "2views": "2 views",
+               "cameras": "cell cameras"}  # fmt: skip
+
+
+def partial(obj: GraspObject, kind: str, rng: np.random.Generator, n: int = 2048) -> np.ndarray:
+    """The object's cloud as one or two table-top depth views see it (planner.grasp.partial),
+    subsampled to n points like the full clouds."""
+    P, N = obj.sample_surface(30000, rng)
+    c = view_cloud(P, N, 1 if kind == "1view" else 2, rng)
+    return c[rng.permutation(len(c))[:n]] if len(c) > n else c
+
+
+def camera_cloud(task_name: str, seed: int) -> np.ndarray:
+    """The object's points as the cell's two simulated cameras see it at its initial pose
+    (twin.perceive_cameras: segmented, fused), in the object frame of the registered pose."""
+    from twin.perceive_cameras import estimate_object_pose
+
+    est = estimate_object_pose(task_name, seed=seed)
+    T = np.linalg.inv(np.asarray(est.T_world_object, float))
+    P = np.asarray(est.clouds["object"], float)
+    return (P @ T[:3, :3].T + T[:3, 3]).astype(np.float32)
 
 
 def markdown(res: dict) -> str:
@@ -96,17 +122,49 @@ def markdown(res: dict) -> str:
         "sample_200_s |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for r in res["rows"]:
+    partial_rows = [r for r in res["rows"] if r.get("cloud", "full") != "full"]
+    for r in [r for r in res["rows"] if r.get("cloud", "full") == "full"]:
         lines.append(
             f"| {r['name']} | {r['n']} | {r['top50_physics_precision']:.3f} | "
             f"{r['top50_geometric_precision']:.3f} | {r['sample_geometric_success']:.3f} | "
             f"{r['sample_touch_rate']:.3f} | {r['coverage']:.3f} | {r['coverage_origin']:.3f} | "
             f"{r['auroc']:.3f} | {r['sample_200_s']:.3f} |"
         )
+    if partial_rows:
+        lines += ["", *_partial_markdown(res, partial_rows)]
     return "\n".join(lines) + "\n"
 
 
-def _agg(name: str, items: list[dict]) -> dict:
+def _partial_markdown(res: dict, rows: list[dict]) -> list[str]:
+    full = {r["name"]: r for r in res["rows"] if r.get("cloud", "full") == "full"}
+    keys = ("top50_physics_precision", "top50_geometric_precision", "sample_geometric_success",
+            "coverage", "auroc")  # fmt: skip
+    out = [
+        "## Partial clouds",
+        "",
+        "The same objects, samples and checks (physics and labels on the whole object), the "
+        "prior and the discriminator given only what depth cameras see (planner.grasp.partial): "
+        "`1 view`, one camera 0.85 m away at 20-60 deg elevation; `2 views`, a second one "
+        "opposite; D435 axial noise; never the face the object stands on. `cell cameras`: the "
+        "built-in tasks' objects as the cell's two simulated cameras see them "
+        "(twin.perceive_cameras: segmented, fused, in the registered object frame). In brackets: "
+        "the same figure with the full cloud.",
+        "",
+        "| objects | cloud | n | points | " + " | ".join(keys) + " |",
+        "|---|---|---|---|" + "---|" * len(keys),
+    ]
+    for r in rows:
+        ref = full.get(r["name"], {})
+        cells = [
+            f"{r[k]:.3f} ({ref[k]:.3f})" if k in ref and np.isfinite(ref[k]) else f"{r[k]:.3f}"
+            for k in keys
+        ]
+        head = f"| {r['name']} | {CLOUD_NAMES[r['cloud']]} | {r['n']} | {r['points']:.0f} | "
+        out.append(head + " | ".join(cells) + " |")
+    return out
+
+
+def _agg(name: str, items: list[dict], cloud: str = "full") -> dict:
     def cat(k):
         return np.concatenate([it[k] for it in items if k in it])
 
@@ -114,6 +172,8 @@ def _agg(name: str, items: list[dict]) -> dict:
     s = np.concatenate([cat("lab_conf"), cat("geo_conf")]) if y is not None else None
     return {
         "name": name,
+        "cloud": cloud,
+        "points": float(np.median([i["points"] for i in items])),
         "n": len(items),
         "top50_physics_precision": float(np.mean([i["top50_physics_precision"] for i in items])),
         "top50_geometric_precision": float(
@@ -137,7 +197,16 @@ def main(argv=None) -> None:
     ap.add_argument("--tasks", default="cup,t_brick,bridge_brick", help="'' to skip")
     ap.add_argument("--out", type=Path, default=RESULTS / "grasp_bench")
     ap.add_argument("--checkpoints", type=Path, default=CHECKPOINTS, help="checkpoint folder")
+    ap.add_argument(
+        "--clouds",
+        default=",".join(CLOUDS),
+        help=f"clouds given to the prior, of {', '.join(CLOUDS)}; the tasks' objects are also "
+        "given the cell cameras' cloud unless only 'full' is named",
+    )
     args = ap.parse_args(argv)
+    clouds = [c for c in args.clouds.split(",") if c]
+    if "full" not in clouds or not set(clouds) <= set(CLOUDS):
+        ap.error(f"--clouds: 'full' and any of {', '.join(CLOUDS[1:])}, got '{args.clouds}'")
     torch.set_num_threads(1)
     t0 = time.time()
     ck = args.checkpoints
@@ -165,11 +234,39 @@ def main(argv=None) -> None:
     rows = [_agg("held_out_all", per)]
     for fam in sorted({p["family"] for p in per}):
         rows.append(_agg(fam, [p for p in per if p["family"] == fam]))
-    for name, obj, cloud in task_objects([t for t in args.tasks.split(",") if t]):
+    tasks = task_objects([t for t in args.tasks.split(",") if t])
+    for name, obj, cloud in tasks:
         r = eval_object(prior, disc, obj, cloud, np.zeros((0, 4, 4)), None, None, args.n, 0, rng)
         rows.append(_agg(f"task_{name}", [r]))
         print(f"task {name}: top50 phys {r['top50_physics_precision']:.2f}", flush=True)
     allr = rows[0]
+    for ci, kind in enumerate(c for c in clouds if c != "full"):  # the same objects, seen
+        crng = np.random.default_rng([args.seed, ci + 1])
+        part = []
+        for k, (rec, obj) in enumerate(list(zip(data["test"], test_objs))[: args.n_objects]):
+            ref = rec["T"][rec["y"] & (rec["kind"] == 0)]
+            cloud = partial(obj, kind, crng)
+            r = eval_object(prior, disc, obj, cloud, ref, rec["T"], rec["y"], args.n,
+                            args.seed + k, crng)  # fmt: skip
+            r["family"] = rec["family"]
+            part.append(r)
+            print(
+                f"[{time.time() - t0:6.0f} s] {obj.name} ({kind}, {len(cloud)} points): top50 "
+                f"phys {r['top50_physics_precision']:.2f} cov {r['coverage']:.2f}",
+                flush=True,
+            )
+        rows.append(_agg("held_out_all", part, kind))
+        for fam in sorted({p["family"] for p in part}):
+            rows.append(_agg(fam, [p for p in part if p["family"] == fam], kind))
+    if len(clouds) > 1:  # the tasks' objects as the cell's cameras see them
+        crng = np.random.default_rng([args.seed, 99])
+        for name, obj, _ in tasks:
+            cloud = camera_cloud(name, args.seed)
+            r = eval_object(prior, disc, obj, cloud, np.zeros((0, 4, 4)), None, None, args.n,
+                            0, crng)  # fmt: skip
+            rows.append(_agg(f"task_{name}", [r], "cameras"))
+            print(f"task {name} (cameras, {len(cloud)} points): top50 phys "
+                  f"{r['top50_physics_precision']:.2f}", flush=True)  # fmt: skip
     res = {
         "command": "python -m benchmarks.grasp " + " ".join(sys.argv[1:]),
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
@@ -193,6 +290,7 @@ def main(argv=None) -> None:
             "auroc": 0.9,
             "sample_200_s": 0.15,
         },
+        "clouds": clouds,
         "rows": rows,
         "wall_s": round(time.time() - t0, 1),
     }
