@@ -189,6 +189,10 @@ FAST_ACCEL = 5.0
 #: twin's servo tracks 25-800 rad/s^3 alike, mjcf/ur12e/README.md)
 FAST_JERK = 50.0
 FAST_CARTESIAN_SPEED = 0.5  #: [m/s] ... its tool speed on approaches, lifts and retreats
+#: ... its held-object limit (MotionConfig.held_use_max): a held object loads its grip to at
+#: most half of what the pads' friction holds (a safety factor of 2 on the twin's gripper
+#: model, planner.grip: 2 x 100 N, mu 1.0, torsional friction 5 mm)
+FAST_HELD_USE = 0.5
 
 
 @dataclass
@@ -237,6 +241,11 @@ class MotionConfig:
     #: (at rest only at the grips, the releases, and where a check needs a stop), where every
     #: 2 ms sample is free; off by default (the plans stay the rest-to-rest ones)
     blend: bool = False
+    #: the held-object limit (planner.motion.held): a segment in which an arm holds the
+    #: object is slowed down where the object's load on the grip (gravity and its
+    #: acceleration against the pads' friction, planner.grip.held_load; 1: at the edge of
+    #: slipping) exceeds this at a 2 ms sample; None: off (the default: its plans unchanged)
+    held_use_max: float | None = None
     #: the name of this motion configuration ("default", or a preset's: "fast"); a label
     #: only, recorded in the plan's segments (what a configuration does is in its fields)
     profile: str = "default"
@@ -259,14 +268,16 @@ class MotionConfig:
         twin tracks any jerk from 25 to 800 rad/s^3 within 1.4 mrad, so it sets no bound), the
         tool at 0.5 m/s on approaches, lifts and retreats (twice URScript's movel default of
         0.25 m/s, a programming default, not a robot limit: each such segment still ends at
-        rest at its grip or release, and keeps its line), and blended sequences (`blend`).
-        The velocity limits stay the cell's (the published joint speeds less 5 %). Fields
-        given in `over` replace the preset's."""
+        rest at its grip or release, and keeps its line), blended sequences (`blend`), and
+        the held-object limit (`held_use_max` FAST_HELD_USE: a held object's load stays
+        within half of what the grip holds). The velocity limits stay the cell's (the
+        published joint speeds less 5 %). Fields given in `over` replace the preset's."""
         kw = dict(
             accel_limits=np.full(6, FAST_ACCEL),
             jerk_limits=np.full(6, FAST_JERK),
             cartesian_speed=FAST_CARTESIAN_SPEED,
             blend=True,
+            held_use_max=FAST_HELD_USE,
             profile="fast",
         )
         return cls(**(kw | over))

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.motion.timing import TimingError, sample_ratios, time_chain
+from planner.motion.timing import TimingError, Trajectory, sample_ratios, time_chain
 from planner.plan import SAMPLE_DT, Phase
 from twin.cell import UR12E_Q_MAX, UR12E_Q_MIN
 
@@ -89,6 +89,15 @@ def _segments(ph: Phase, arm: str, ways: dict) -> list[_Seg] | None:
 
 def _moves(ph: Phase, arm: str) -> bool:
     return arm in ph.arms and float(np.abs(ph.q[arm] - ph.q[arm][0]).max()) > 1e-12
+
+
+def joints_ok(t, Q: np.ndarray, QD: np.ndarray, vmax, amax, jmax) -> bool:
+    """Every sample of Q (T, 6) (speeds QD) within the joint range and the speed,
+    acceleration and jerk limits (those two from finite differences, timing.sample_ratios)."""
+    rv, ra, rj = sample_ratios(Trajectory(np.asarray(t, float), Q, QD, Q), vmax, amax, jmax)
+    if rv > 1 + 1e-9 or ra > 1 + 1e-6 or rj > 1 + 1e-6:
+        return False
+    return not (np.any(Q < UR12E_Q_MIN) or np.any(Q > UR12E_Q_MAX))
 
 
 class Blender:
@@ -208,6 +217,7 @@ class Blender:
                 break
             ph = self._phase(group, trs, n)
             if self._free(ph, q0, ctx):
+                self.seg._contexts[id(ph)] = (ph, ctx, {})  # checked in (planner.motion.held)
                 return ph
         self.refused.append(f"{names}: collides")
         return None

@@ -107,6 +107,7 @@ class Segments:
         #: MotionConfig.blend: id(phase) -> (phase, context, {arm: planned path's waypoints})
         self._contexts: dict = {}
         self._paths: dict = {}  #: id(trajectory) -> (trajectory, waypoints) of planned moves
+        self._grips: dict = {}  #: id(grip phase) -> the Held it starts (planner.motion.held)
         self.planners: dict[str, str] = {}
         self.blocked: dict[str, str] = {}  #: segment -> why its straight move was not free
         self.failed_segment: str | None = None  #: the free move the path search found no path for
@@ -212,8 +213,8 @@ class Segments:
         t = np.arange(n) * SAMPLE_DT
         t[-1] = max(tr.duration for tr in trajs.values())
         ph = Phase(name=name, kind=kind, arms=tuple(trajs), t=t)
-        if self.cfg.blend:  # the context it is checked in, for planner.motion.blend, and
-            # the waypoints of the planned paths in it
+        if self.cfg.blend or self.cfg.held_use_max is not None:  # the context it is checked
+            # in, for planner.motion.blend and .held, and the waypoints of its planned paths
             ways = {a: self._paths[id(tr)][1] for a, tr in trajs.items()
                     if self._paths.get(id(tr), (None,))[0] is tr}  # fmt: skip
             self._contexts[id(ph)] = (ph, self._context(), ways)
@@ -407,16 +408,10 @@ class Segments:
         T_go = np.linalg.inv(T_world_grasp) @ self.T_obj
         self.width[arm] = held_width(T_go, self.P_object)
         self.held = Held(arm, T_go)
-        self.phases.append(
-            Phase(
-                name=name,
-                kind="grip",
-                arms=(arm,),
-                width=self.width[arm],
-                force=self.grip_force,
-                stage=stage,
-            )  # fmt: skip
-        )
+        ph = Phase(name=name, kind="grip", arms=(arm,), width=self.width[arm],
+                   force=self.grip_force, stage=stage)  # fmt: skip
+        self._grips[id(ph)] = self.held
+        self.phases.append(ph)
 
     def _release_width(self, arm: str) -> float:
         """Open just past the held width: enough to let go, clear of the other gripper; when

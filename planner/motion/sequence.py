@@ -33,7 +33,7 @@ from planner.handoff import (
     pre_poses,
     pregrasp_width,
 )
-from planner.motion.segments import MotionError, Segments
+from planner.motion.segments import MotionError, Segments, coarse_first
 from planner.motion.timing import Trajectory
 
 #: [rad] shoulder-pan turns of the holding arm, from home, tried (in the order that takes
@@ -187,6 +187,8 @@ class SequencePlanner(Segments):
             sources |= {f"{pose}{suffix}": v for pose, v in self.sources.items()}
         if self.cfg.blend:
             self._blend(q_start)
+        if self.cfg.held_use_max is not None:
+            self._held_limit(q_start)
         if self.cfg.profile != "default":  # a named preset (MotionConfig.fast): recorded
             self.planners["profile"] = self.cfg.profile
         st1 = self._stats()
@@ -245,6 +247,48 @@ class SequencePlanner(Segments):
             )
         if b.refused:
             self.planners["not blended"] = "; ".join(dict.fromkeys(b.refused))
+
+    def _held_limit(self, q_start: dict) -> None:
+        """Each phase in which an arm holds the object slowed down where the object would
+        load its grip past MotionConfig.held_use_max (planner.motion.held), each slowed phase
+        checked again at every 2 ms sample (collisions in its context, the joint range and
+        the speed, acceleration and jerk limits); recorded in planners ("held limit")."""
+        from planner.motion.blend import joints_ok
+        from planner.motion.held import HeldLimit, HeldLimitError, held_phases
+
+        hl = HeldLimit(self, self.cfg.held_use_max)
+        self.held_limit = hl
+        q = {a: np.asarray(v, float).copy() for a, v in q_start.items()}
+        spans = dict(held_phases(self.phases, self._grips))
+        for i, ph in enumerate(self.phases):
+            if i in spans:
+                entry = self._contexts.get(id(ph))
+                if entry is None or entry[0] is not ph:
+                    raise MotionError(f"segment '{ph.name}': no check context for the held "
+                                      "object's limit")  # fmt: skip
+                ctx, arms = entry[1], ph.arms
+                free = self.checker.arm_free_fn(arms if len(arms) > 1 else arms[0], dict(q),
+                                                **ctx)  # fmt: skip
+
+                def accept(p, arms=arms, free=free):
+                    if not all(joints_ok(p.t, p.q[a], p.qd[a], self.vmax, self.amax, self.jmax)
+                               for a in arms):  # fmt: skip
+                        return False
+                    return all(free(*(p.q[a][j] for a in arms)) for j in coarse_first(len(p.t)))
+
+                try:
+                    self.phases[i] = hl.limit(ph, spans[i], accept)
+                except HeldLimitError as e:
+                    raise MotionError(f"held-object limit: {e}") from None
+            for a in self.phases[i].arms if self.phases[i].is_motion else ():
+                q[a] = self.phases[i].q[a][-1].copy()
+        peaks = [hl.peak(self.phases[i], h) for i, h in held_phases(self.phases, self._grips)]
+        self.planners["held limit"] = (
+            f"use <= {hl.use_max:.2f} (peak {max(peaks, default=0.0):.3f}); "
+            + ("; ".join(f"{s['name']}: {s['before_s']:.3f} -> {s['after_s']:.3f} s (use "
+                         f"{s['before']:.3f} -> {s['after']:.3f})" for s in hl.scaled)
+               or "no phase slowed")
+        )  # fmt: skip
 
     def _as_tuple(self, chosen) -> ChosenTuple:
         if isinstance(chosen, ChosenTuple):

@@ -16,39 +16,16 @@ tool acceleration, from any direction, so both are worst cases over the transpor
 The pad contact area (the labels' CA, GraspLabels.contact_area) enters through the lever;
 it is reported beside the margins. The figures are the twin's: the gripper model's force,
 friction and torsional friction (mjcf/gripper/gripper.xml), the object's mass and centre of
-mass from the task's model.
+mass from the task's model. The gripper model (`GripModel`) is planner.grip's, which motion's
+held-object limit (planner.motion.held) shares: the same capacities, there against the load
+at each sample of a timed segment instead of a worst case.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-GRAVITY = 9.81  #: [m/s^2]
-
-
-@dataclass(frozen=True)
-class GripModel:
-    """The squeeze and friction of the gripper's pads."""
-
-    force_n: float  #: [N] normal force of each pad on the object (the actuator's limit)
-    mu: float  #: sliding friction of the pads (their geoms take priority over the object's)
-    mu_torsion: float  #: [m] torsional friction of the pads (MuJoCo condim 4)
-    #: [m/s^2] inertial load on top of gravity: the tool's acceleration in the planned
-    #: moves (the default motion's joint accelerations at the arm's reach give 2-4 m/s^2)
-    accel: float = 3.0
-
-    @classmethod
-    def from_gripper(cls, accel: float = 3.0) -> GripModel:
-        """The twin's gripper model (mjcf/gripper/gripper.xml)."""
-        import mujoco
-
-        from twin.gripper import GRIPPER_XML, gripper_geometry
-
-        m = mujoco.MjModel.from_xml_path(str(GRIPPER_XML))
-        fr = m.geom("pad_right").friction
-        return cls(gripper_geometry().max_force, float(fr[0]), float(fr[1]), accel)
+from planner.grip import GRAVITY, GripModel  # noqa: F401  (GripModel re-exported)
 
 
 def grasp_margins(labeler, G: np.ndarray, com: np.ndarray, mass: float,
@@ -67,9 +44,9 @@ def grasp_margins(labeler, G: np.ndarray, com: np.ndarray, mass: float,
     v = np.asarray(com, float)[None] - c
     arm = np.linalg.norm(v - np.einsum("gi,gi->g", v, x)[:, None] * x, axis=1)
     load = mass * (GRAVITY + grip.accel)  # [N]
-    cap = 2.0 * grip.force_n * (grip.mu_torsion + grip.mu * lever)  # [N m]
+    cap = grip.torsion_capacity(lever)  # [N m]
     torque = cap / np.maximum(load * arm, 1e-9)
-    friction = np.full(len(G), 2.0 * grip.mu * grip.force_n / load)
+    friction = np.full(len(G), grip.sliding_capacity / load)
     return {"torque": torque, "friction": friction, "lever": lever, "arm": arm,
             "contact_area": ca}  # fmt: skip
 
