@@ -4,11 +4,15 @@ A secure config is a small YAML file (docs/deploy.md; examples in deploy/) with 
 
 - `robot` (the twin server or a bridge; it listens): `users`, the Zenoh dictionary file of
   `user:password` lines, exactly the users the cell's ACL names (`executor`, optionally
-  `viewer`). The robot side applies the cell's ACL (`cell_acl`): the `executor` user may
-  publish servo, gripper and hold commands and declare the executor's token; the `viewer`
-  user may only subscribe and query; everything else is denied.
-- `executor` / `viewer` (they connect): `credentials`, a file with one `user:password` line
-  whose user is the role's own.
+  `viewer` and `camera`). The robot side applies the cell's ACL (`cell_acl`): the `executor`
+  user may publish servo, gripper and hold commands and declare the executor's token; the
+  `viewer` user may only subscribe and query; the `camera` user may only publish depth
+  frames on `<prefix>/camera/<name>/depth` and answer `<prefix>/camera/<name>/info`
+  (the executor and viewers subscribe and query them); everything else is denied.
+- `executor` / `viewer` / `camera` (they connect): `credentials`, a file with one
+  `user:password` line whose user is the role's own. A camera (twin.depth_stream publish)
+  connects in Zenoh client mode, so that the robot side routes its frames to the executor
+  and viewers connected to it (a peer does not route between other peers).
 
 `tls` (optional, but complete when present): the robot needs `certificate` and
 `private_key` (and `root_ca_certificate` with `mutual: true`, to verify the peers'
@@ -37,7 +41,7 @@ import zenoh
 
 from link.zenoh_cfg import DEFAULT_LEASE_MS, make_config
 
-ROLES = ("robot", "executor", "viewer")
+ROLES = ("robot", "executor", "viewer", "camera")
 #: our tls fields -> Zenoh's transport/link/tls keys (eclipse-zenoh 1.10.2), per side
 ZENOH_TLS_KEYS = {
     "listen": {
@@ -52,8 +56,8 @@ ZENOH_TLS_KEYS = {
     },
 }
 TLS_FILES = ("root_ca_certificate", "certificate", "private_key")
-EXECUTOR_USER, VIEWER_USER = "executor", "viewer"
-ACL_USERS = (EXECUTOR_USER, VIEWER_USER)  #: the users the cell's ACL names
+EXECUTOR_USER, VIEWER_USER, CAMERA_USER = "executor", "viewer", "camera"
+ACL_USERS = (EXECUTOR_USER, VIEWER_USER, CAMERA_USER)  #: the users the cell's ACL names
 DEFAULT_PREFIX = "bicell"
 
 
@@ -68,11 +72,11 @@ class AuthError(zenoh.ZError):
 
 @dataclass(frozen=True)
 class SecureConfig:
-    role: str  #: robot, executor or viewer
+    role: str  #: robot, executor, viewer or camera
     path: Path  #: the config file
     prefix: str = DEFAULT_PREFIX
     users: Path | None = None  #: robot: the user:password dictionary
-    user: str = ""  #: executor/viewer: from the credentials file
+    user: str = ""  #: executor/viewer/camera: from the credentials file
     password: str = field(default="", repr=False)
     credentials: Path | None = None
     tls: dict = field(default_factory=dict)  #: root_ca_certificate, certificate, private_key
@@ -91,7 +95,8 @@ class SecureConfig:
             tls = "tcp (no tls: traffic in clear)"
         if self.role == "robot":
             auth = f"user/password ({', '.join(self.usernames)})"
-            acl = f"acl {self.prefix}/** default deny (executor commands, viewer watches)"
+            acl = f"acl {self.prefix}/** default deny (executor commands, viewer watches"
+            acl += ", camera publishes depth)" if CAMERA_USER in self.usernames else ")"
             return f"{tls}, {auth}, {acl}"
         return f"{tls}, user/password as '{self.user}'"
 
@@ -106,10 +111,19 @@ class SecureConfig:
         lease_ms: int = DEFAULT_LEASE_MS,
         connect_timeout_ms: int | None = None,
     ):
-        """The Zenoh config: make_config's defaults plus authentication, ACL and TLS."""
+        """The Zenoh config: make_config's defaults plus authentication, ACL and TLS. Only
+        the robot side listens (a connecting role's listener would take unauthenticated
+        peers): listen endpoints with another role are a SecureConfigError."""
+        if listen and self.role != "robot":
+            raise SecureConfigError(
+                f"{self.path}: a {self.role} config connects to the robot side; only a robot "
+                "config listens (give --connect, not --listen)"
+            )
         listen = [self.endpoint(e) for e in listen]
         connect = [self.endpoint(e) for e in connect]
         cfg = make_config(listen, connect, lease_ms, connect_timeout_ms)
+        if self.role == "camera":  # the robot side routes a client's frames to its peers
+            cfg.insert_json5("mode", json.dumps("client"))
         if self.role == "robot":
             cfg.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(self.users)))
             cfg.insert_json5("access_control", json.dumps(cell_acl(self.prefix, self.mutual)))
@@ -138,10 +152,16 @@ def cell_acl(prefix: str = DEFAULT_PREFIX, mutual: bool = False) -> dict:
     ingress: messages from a peer into the robot side; egress: what the robot side sends to
     it (its states, replies, its token and its own declarations: without egress
     `declare_subscriber` an executor would never route its setpoints here). mutual: a
-    subject needs the user's certificate (common name = the user) as well as its password."""
+    subject needs the user's certificate (common name = the user) as well as its password.
+
+    The camera (a client of the robot side, which routes for it) may put depth frames and
+    declare and answer its info queryable, nothing else; the robot side forwards it the
+    executor's and viewers' subscriptions to depth frames and their info queries (they
+    subscribe and query under watch_in, and get the frames and replies under watch_out)."""
     p = prefix
     watch = [f"{p}/**"]
     commands = [f"{p}/*/servo", f"{p}/*/gripper", f"{p}/*/hold"]
+    depth, info = f"{p}/camera/*/depth", f"{p}/camera/*/info"
     rules = [
         {  # the executor commands the arms and declares its liveliness token
             "id": "executor_commands",
@@ -183,7 +203,29 @@ def cell_acl(prefix: str = DEFAULT_PREFIX, mutual: bool = False) -> dict:
             "messages": ["put", "reply", "liveliness_token", "declare_queryable"],
             "key_exprs": watch,
         },
+        {  # a camera publishes its frames and answers its info, on camera keys only
+            "id": "camera_frames",
+            "permission": "allow",
+            "flows": ["ingress"],
+            "messages": ["put"],
+            "key_exprs": [depth],
+        },
+        {
+            "id": "camera_info",
+            "permission": "allow",
+            "flows": ["ingress"],
+            "messages": ["declare_queryable", "reply"],
+            "key_exprs": [info],
+        },
+        {  # the watchers' subscriptions and info queries reach the camera
+            "id": "camera_routes",
+            "permission": "allow",
+            "flows": ["egress"],
+            "messages": ["declare_subscriber", "query"],
+            "key_exprs": [depth, info],
+        },
     ]
+    cam_rules = ("camera_frames", "camera_info", "camera_routes")
     return {
         "enabled": True,
         "default_permission": "deny",
@@ -193,17 +235,24 @@ def cell_acl(prefix: str = DEFAULT_PREFIX, mutual: bool = False) -> dict:
             | ({"cert_common_names": [EXECUTOR_USER]} if mutual else {}),
             {"id": "viewers", "usernames": [VIEWER_USER]}
             | ({"cert_common_names": [VIEWER_USER]} if mutual else {}),
+            {"id": "cameras", "usernames": [CAMERA_USER]}
+            | ({"cert_common_names": [CAMERA_USER]} if mutual else {}),
         ],
         "policies": [
             {
                 "id": "executor_policy",
-                "rules": [r["id"] for r in rules],
+                "rules": [r["id"] for r in rules if r["id"] not in cam_rules],
                 "subjects": ["executors"],
             },
             {
                 "id": "viewer_policy",
                 "rules": ["watch_in", "watch_out"],
                 "subjects": ["viewers"],
+            },
+            {
+                "id": "camera_policy",
+                "rules": list(cam_rules),
+                "subjects": ["cameras"],
             },
         ],
     }
@@ -313,8 +362,9 @@ def _tls(path: Path, d: dict, role: str) -> tuple[dict, bool]:
     return out, mutual
 
 
-def load_secure(path: str | Path, role: str | None = None) -> SecureConfig:
-    """Read and check a secure config; `role` (if given) is what the caller needs."""
+def load_secure(path: str | Path, role: str | tuple[str, ...] | None = None) -> SecureConfig:
+    """Read and check a secure config; `role` (if given: one, or a tuple of those accepted)
+    is what the caller needs."""
     path = Path(path)
     try:
         d = yaml.safe_load(path.read_text())
@@ -332,8 +382,10 @@ def load_secure(path: str | Path, role: str | None = None) -> SecureConfig:
     r = d.get("role")
     if r not in ROLES:
         raise SecureConfigError(f"{path}: role {r!r}, expected one of {', '.join(ROLES)}")
-    if role is not None and r != role:
-        raise SecureConfigError(f"{path}: role {r}, but this command needs a {role} config")
+    wanted = (role,) if isinstance(role, str) else role
+    if wanted is not None and r not in wanted:
+        need = " or ".join(wanted)
+        raise SecureConfigError(f"{path}: role {r}, but this command needs a {need} config")
     prefix = d.get("prefix", DEFAULT_PREFIX)
     if not isinstance(prefix, str) or not prefix or any(c in prefix for c in "*?#$ "):
         raise SecureConfigError(f"{path}: prefix {prefix!r} is not a plain key prefix")
@@ -419,7 +471,15 @@ def _write_private(path: Path, text: str) -> None:
 
 def make_credentials(folder: str | Path, users=(EXECUTOR_USER, VIEWER_USER)) -> dict[str, Path]:
     """Random passwords: `users.txt` (the robot side's dictionary) and `<user>.txt` (one per
-    connecting user), all mode 0600, in folder (created 0700). Returns name -> path."""
+    connecting user), all mode 0600, in folder (created 0700). users: the cell's ACL users
+    (executor among them; add CAMERA_USER for a cell with depth cameras). Returns name ->
+    path."""
+    bad = [u for u in users if u not in ACL_USERS]
+    if bad or EXECUTOR_USER not in users or len(set(users)) != len(users):
+        raise SecureConfigError(
+            f"users {', '.join(users)}: each once, the executor among them, only "
+            f"{', '.join(ACL_USERS)}"
+        )
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True, mode=0o700)
     pw = {u: secrets.token_urlsafe(24) for u in users}
@@ -431,9 +491,11 @@ def make_credentials(folder: str | Path, users=(EXECUTOR_USER, VIEWER_USER)) -> 
     return out
 
 
-#: the files `certs` writes, all mode 0600: the CA, and a certificate and key per side
+#: the files `certs` writes, all mode 0600: the CA, and a certificate and key per side (and
+#: for the cameras with `--camera`: CAMERA_CERT_FILES)
 CERT_FILES = ("ca.pem", "ca.key", "robot.pem", "robot.key", "executor.pem", "executor.key",
               "viewer.pem", "viewer.key")  # fmt: skip
+CAMERA_CERT_FILES = ("camera.pem", "camera.key")
 DEFAULT_HOSTS = ("127.0.0.1", "localhost")
 
 
@@ -460,10 +522,13 @@ def make_certs(
     viewer_hosts=DEFAULT_HOSTS,
     days: int = 3650,
     now=None,
+    camera_hosts=None,
 ) -> dict[str, Path]:
     """A CA for the cell and, signed by it, a certificate and key for the robot side (TLS
     server; subjectAltName: robot_hosts, the addresses and names the executor connects to),
-    the executor and the viewers (TLS clients for mutual TLS; CN = the user). ECDSA P-256,
+    the executor and the viewers (TLS clients for mutual TLS; CN = the user), and with
+    camera_hosts (not None) the cameras' (CN camera; one certificate for the cell's camera
+    publishers, as one password). ECDSA P-256,
     PEM, every file mode 0600 in folder (created 0700), each written to a temp name and
     renamed. now: the certificates' start (default: the current time). Returns name -> path."""
     import datetime
@@ -477,6 +542,8 @@ def make_certs(
         raise SecureConfigError(f"--days {days}: a certificate must be valid for a day at least")
     sans = {"robot": _san(robot_hosts), "executor": _san(executor_hosts),
             "viewer": _san(viewer_hosts)}  # fmt: skip
+    if camera_hosts is not None:
+        sans[CAMERA_USER] = _san(camera_hosts)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True, mode=0o700)
     now = now or datetime.datetime.now(datetime.UTC)
@@ -526,7 +593,7 @@ def make_certs(
     out = {"ca.pem": folder / "ca.pem", "ca.key": folder / "ca.key"}
     _write_private(out["ca.key"], key_pem(ca_key))
     _write_private(out["ca.pem"], cert_pem(ca))
-    for who in ("robot", "executor", "viewer"):
+    for who in sans:
         k = ec.generate_private_key(ec.SECP256R1())
         usage = (
             ExtendedKeyUsageOID.SERVER_AUTH if who == "robot" else ExtendedKeyUsageOID.CLIENT_AUTH
@@ -578,14 +645,19 @@ def main(argv=None) -> int:
     sub = ap.add_subparsers(dest="cmd", required=True)
     c = sub.add_parser("credentials", help="create users.txt, executor.txt, viewer.txt (0600)")
     c.add_argument("folder")
+    c.add_argument("--camera", action="store_true",
+                   help="also the depth cameras' user: a camera line and camera.txt")  # fmt: skip
     c.add_argument("--force", action="store_true", help="replace existing files")
     t = sub.add_parser("certs", help="create a CA and TLS certificates and keys (0600)")
     t.add_argument("folder")
     hosts = ", ".join(DEFAULT_HOSTS)
-    for who in ("robot", "executor", "viewer"):
+    for who in ("robot", "executor", "viewer", "camera"):
         t.add_argument(f"--{who}-host", action="append", default=None, metavar="HOST",
                        help=f"an IP address or name of the {who}'s machine for its "
                        f"subjectAltName (repeatable; default {hosts})")  # fmt: skip
+    t.add_argument("--camera", action="store_true",
+                   help="also the depth cameras' certificate and key (camera.pem, camera.key; "
+                   "implied by --camera-host)")  # fmt: skip
     t.add_argument("--days", type=int, default=3650, help="validity (default 3650)")
     t.add_argument("--force", action="store_true", help="replace existing files")
     k = sub.add_parser("check", help="load secure configs, say what each puts in force, and "
@@ -600,14 +672,17 @@ def main(argv=None) -> int:
             return 2
         try:
             if args.cmd == "credentials":
-                made = make_credentials(f)
+                users = (EXECUTOR_USER, VIEWER_USER) + (CAMERA_USER,) * args.camera
+                made = make_credentials(f, users)
             else:
+                camera = args.camera_host or (DEFAULT_HOSTS if args.camera else None)
                 made = make_certs(
                     f,
                     args.robot_host or DEFAULT_HOSTS,
                     args.executor_host or DEFAULT_HOSTS,
                     args.viewer_host or DEFAULT_HOSTS,
                     args.days,
+                    camera_hosts=camera,
                 )
         except (SecureConfigError, OSError) as e:
             print(f"error: {e}", file=sys.stderr)

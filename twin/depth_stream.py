@@ -13,6 +13,17 @@ units) on `<prefix>/camera/<name>/depth` and answers `<prefix>/camera/<name>/inf
 
 The publisher listens (default tcp/127.0.0.1:7450), the receiver connects, as the robot side
 and the executor do; both take --listen and --connect (repeatable) and --prefix.
+
+In a secure cell (`--secure CONFIG`, link.secure, docs/deploy.md) both connect to the robot
+side (default tcp/127.0.0.1:7447, rewritten to tls/ when the config has tls), which
+authenticates them and applies the cell's ACL and routes the frames: `publish` with a
+`camera` config (it may only put depth frames and answer its info), `collect` and
+`estimate` with an `executor` or `viewer` config. The prefix is the config's; a config that
+cannot be used, a --prefix that differs from it, --listen, or a refused session is one line
+and exit 2.
+
+    python -m twin.depth_stream publish cup --secure deploy/camera.yaml --connect tcp/ROBOT:7447
+    python -m twin.depth_stream estimate cup --secure deploy/executor.yaml --connect tcp/ROBOT:7447
 """
 
 from __future__ import annotations
@@ -30,7 +41,12 @@ from pathlib import Path
 import numpy as np
 
 from link import protocol as P
-from link.zenoh_cfg import DEFAULT_CAMERA_ENDPOINT, DEFAULT_LEASE_MS, open_session
+from link.zenoh_cfg import (
+    DEFAULT_CAMERA_ENDPOINT,
+    DEFAULT_ENDPOINT,
+    DEFAULT_LEASE_MS,
+    open_session,
+)
 from twin.camera_section import NOISE_DEFAULTS, CameraConfig, parse_camera
 from twin.depth_files import (
     DEPTH_SCALE,
@@ -47,6 +63,9 @@ from twin.poses import mat_to_quat
 
 DEFAULT_RATE_HZ = 2.0
 DEFAULT_TIMEOUT_S = 10.0
+#: the secure roles each command runs as (link.secure): the camera publishes, the planner
+#: side (the executor's user) and the viewers receive
+SECURE_ROLES = {"publish": ("camera",), "receive": ("executor", "viewer")}
 
 
 class DepthStreamError(ValueError):
@@ -304,9 +323,64 @@ def _endpoints(args, role: str) -> dict:
     return {"listen": listen, "connect": connect}
 
 
+class _Link:
+    """How a command opens its session: plain (as given) or secure (args.secure)."""
+
+    def __init__(self, args, role: str):
+        self.sc = None
+        self.prefix = args.prefix or P.DEFAULT_PREFIX
+        if args.secure is None:
+            self.ep = _endpoints(args, role)
+            return
+        from link.secure import load_secure
+
+        sc = self.sc = load_secure(args.secure, role=SECURE_ROLES[role])  # SecureConfigError
+        if args.listen:
+            raise ValueError(
+                f"--listen with --secure: the {sc.role} role connects to the robot side, which "
+                "authenticates it and applies the cell's ACL (give --connect ENDPOINT)"
+            )
+        if args.prefix not in (None, sc.prefix):
+            raise ValueError(f"--prefix {args.prefix} but {sc.path} says {sc.prefix}")
+        self.prefix = sc.prefix
+        self.ep = {"listen": [], "connect": list(args.connect or [DEFAULT_ENDPOINT])}
+
+    @property
+    def where(self) -> str:
+        if self.sc is None:
+            return _where(self.ep)
+        return ", ".join(self.sc.endpoint(e) for e in self.ep["connect"])
+
+    @property
+    def note(self) -> str:
+        """What the session puts in force (the start line's end)."""
+        return "no authentication, no acl" if self.sc is None else self.sc.describe()
+
+    def open(self, lease_ms: int, connect_timeout_ms: int | None = None):
+        """The session; zenoh.ZError (link.secure.AuthError: refused) when it cannot open."""
+        if self.sc is None:
+            return open_session(**self.ep, lease_ms=lease_ms, connect_timeout_ms=connect_timeout_ms)
+        from link.secure import open_secure_session
+
+        return open_secure_session(
+            self.sc, connect=self.ep["connect"], lease_ms=lease_ms,
+            connect_timeout_ms=connect_timeout_ms or 3000,
+        )  # fmt: skip
+
+
 def _add_zenoh_args(p, role: str) -> None:
     side = "listens" if role == "publish" else "connects"
-    p.add_argument("--prefix", default=P.DEFAULT_PREFIX, help="key prefix (default bicell)")
+    p.add_argument(
+        "--prefix", default=None, help="key prefix (default bicell; with --secure the config's)"
+    )
+    roles = " or ".join(SECURE_ROLES[role])
+    p.add_argument(
+        "--secure",
+        default=None,
+        metavar="CONFIG",
+        help=f"a {roles} secure config (link.secure, docs/deploy.md): authenticated, through "
+        f"the robot side's ACL; connects (default {DEFAULT_ENDPOINT}), never listens",
+    )
     p.add_argument(
         "--listen",
         action="append",
@@ -363,22 +437,27 @@ def _publish(args) -> int:
     else:
         cameras, units, scale, flags = task_source(args.task, args.seed)
         what = f"{args.task} (the twin's cameras, seed {args.seed})"
-    ep = _endpoints(args, "publish")
+    from link.secure import AuthError
+
+    link = _Link(args, "publish")
     try:
-        session = open_session(**ep, lease_ms=args.lease_ms)
+        session = link.open(args.lease_ms)
+    except AuthError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     except zenoh.ZError as e:
-        print(f"error: cannot open {_where(ep)}: {str(e).split(' at ')[0]}", file=sys.stderr)
+        print(f"error: cannot open {link.where}: {str(e).split(' at ')[0]}", file=sys.stderr)
         return 2
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     try:
-        pub = DepthPublisher(session, args.prefix, cameras, units, scale, flags)
+        pub = DepthPublisher(session, link.prefix, cameras, units, scale, flags)
         names = ", ".join(c.name for c in cameras)
         print(
             f"publishing {what}: {len(cameras)} cameras ({names}) on "
-            f"{P.camera_key(args.prefix, '<name>', 'depth')} at {args.rate:g} Hz via "
-            f"{_where(ep)}",
+            f"{P.camera_key(link.prefix, '<name>', 'depth')} at {args.rate:g} Hz via "
+            f"{link.where}; {link.note}",
             flush=True,
         )
         n = pub.run(args.rate, args.count, stop)
@@ -392,15 +471,19 @@ def _publish(args) -> int:
 def _receive(args) -> tuple[tuple[CameraConfig, ...], list[P.DepthFrame]]:
     import zenoh
 
-    ep = _endpoints(args, "receive")
+    from link.secure import AuthError
+
+    link = _Link(args, "receive")
     try:
         t_ms = max(100, int(1000 * args.timeout))
-        session = open_session(**ep, lease_ms=args.lease_ms, connect_timeout_ms=t_ms)
+        session = link.open(args.lease_ms, connect_timeout_ms=t_ms)
+    except AuthError as e:
+        raise DepthStreamError(str(e)) from None
     except zenoh.ZError as e:
         msg = str(e).split(" at ")[0]
-        raise DepthStreamError(f"no camera publisher answered on {_where(ep)} ({msg})") from None
+        raise DepthStreamError(f"no camera publisher answered on {link.where} ({msg})") from None
     try:
-        return collect_frames(session, args.prefix, args.camera, args.timeout)
+        return collect_frames(session, link.prefix, args.camera, args.timeout)
     finally:
         session.close()
 

@@ -51,7 +51,7 @@ def test_credentials_are_private_and_configs_load(creds):
     "body, text",
     [
         ("role: robot\n", "'users' must name a file"),
-        ("role: admin\n", "role 'admin', expected one of robot, executor, viewer"),
+        ("role: admin\n", "role 'admin', expected one of robot, executor, viewer, camera"),
         ("role: executor\ncredentials: nope.txt\n", "does not exist"),
         ("role: executor\ncredentials: loose.txt\n", "chmod 600"),
         ("role: executor\npasword: x\n", "unknown field 'pasword'"),
@@ -78,7 +78,7 @@ def test_a_config_of_another_role_is_refused(creds):
 def test_the_deploy_examples_name_their_role_and_files():
     import yaml
 
-    for role in ("robot", "executor", "viewer"):
+    for role in ("robot", "executor", "viewer", "camera"):
         d = yaml.safe_load((REPO / "deploy" / f"{role}.yaml").read_text())
         assert d["role"] == role and d["prefix"] == "bicell"
         assert ("users" if role == "robot" else "credentials") in d
@@ -348,26 +348,30 @@ def test_tls_with_authentication_and_the_acl(creds):
 
 def test_the_documented_sequence_with_the_deploy_configs(tmp_path):
     """docs/deploy.md section 1 with deploy/*.yaml, /etc/bicell and ~/.config/bicell moved
-    into tmp: credentials, certs, the copies, check of all three configs together."""
+    into tmp: credentials, certs (with the camera's, section 6), the copies, check of all
+    four configs together."""
     robot_dir, home = tmp_path / "etc", tmp_path / "home"
-    for cmd in (["credentials", str(robot_dir)], ["certs", str(robot_dir / "tls")]):
+    for cmd in (["credentials", str(robot_dir), "--camera"],
+                ["certs", str(robot_dir / "tls"), "--camera"]):  # fmt: skip
         p = subprocess.run([sys.executable, "-m", "link.secure", *cmd], cwd=REPO,
                            capture_output=True, text=True, timeout=60)  # fmt: skip
         assert p.returncode == 0, p.stderr
     (home / "tls").mkdir(parents=True, mode=0o700)
-    for f in ("executor.txt", "viewer.txt"):
+    for f in ("executor.txt", "viewer.txt", "camera.txt"):
         shutil.copy2(robot_dir / f, home / f)
-    for f in ("ca.pem", "executor.pem", "executor.key", "viewer.pem", "viewer.key"):
+    for f in ("ca.pem", "executor.pem", "executor.key", "viewer.pem", "viewer.key",
+              "camera.pem", "camera.key"):  # fmt: skip
         shutil.copy2(robot_dir / "tls" / f, home / "tls" / f)
     cfgs = []
-    for role in ("robot", "executor", "viewer"):
+    for role in ("robot", "executor", "viewer", "camera"):
         text = (REPO / "deploy" / f"{role}.yaml").read_text()
         text = text.replace("/etc/bicell", str(robot_dir)).replace("~/.config/bicell", str(home))
         cfgs.append(tmp_path / f"{role}.yaml")
         cfgs[-1].write_text(text)
     p = _check(*cfgs)
     assert p.returncode == 0, p.stderr
-    assert p.stdout.count("tls (mutual, certificates of the cell's CA)") == 3, p.stdout
+    assert p.stdout.count("tls (mutual, certificates of the cell's CA)") == 4, p.stdout
+    assert "user/password (executor, viewer, camera)" in p.stdout
 
 
 def test_under_mutual_tls_a_viewer_certificate_with_the_executor_password_commands_nothing(creds):
