@@ -111,6 +111,10 @@ calibration-bench: $(STAMP) ## registration and servo identification on the twin
 perception-bench: $(STAMP) ## the object's initial pose from the two simulated depth cameras, built-in + suite easy/medium (QUICK=1: 4 per tier) -> results/perception_bench.*
 	$(PY) -m benchmarks.perception $(if $(filter 1,$(QUICK)),--quick,)
 
+.PHONY: perception-figure
+perception-figure: $(STAMP) ## the cameras' depth views and the fused cloud of cup and suite_medium_05 -> docs/perception_cloud.png
+	$(PY) -m benchmarks.perception_figure
+
 benchmarks: twin-bench ik-bench grasp-bench select-bench motion-bench exec-bench bridge-bench bench-table bench ## every benchmark above
 
 .PHONY: suite

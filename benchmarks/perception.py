@@ -15,7 +15,9 @@ task file's initial pose, the rotation modulo the object's symmetries
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import sys
 import time
 from datetime import UTC, datetime
 from pathlib import Path
@@ -167,10 +169,100 @@ def markdown(payload: dict) -> str:
             f"({r['rot_err_raw_deg']:.1f}) | {r['fitness']:.3f} | {r['points']} ({views}) | "
             f"{iou} | {r['time_s']:.1f} | |"
         )
+    if payload.get("exec"):
+        lines += ["", *exec_markdown(payload["exec"])]
     return "\n".join(lines) + "\n"
 
 
-def run_bench(quick: bool, seeds, out: str | Path | None, command: str) -> dict:
+def exec_section(sweep: dict, truth: str = "sim", cameras: str = "sim:perception=cameras") -> dict:
+    """Suite Exec with and without the cameras, from a suite sweep (benchmarks.suite) that ran
+    both configurations on the same tasks and seeds: per tier, Exec of each with its Wilson
+    interval, their ratio (goal >= 0.9), the camera runs' pose errors, and the runs that
+    executed from the task file's pose but not from the cameras."""
+    from benchmarks.suite import wilson
+
+    runs = sweep["runs"]
+    by = {(r["task"], r["seed"], r["config"]): r for r in runs}
+    keys = sorted({(r["task"], r["seed"]) for r in runs if r["config"] == cameras
+                   and (r["task"], r["seed"], truth) in by})  # fmt: skip
+    tiers = sorted({by[k + (cameras,)]["tier"] for k in keys})
+    rows = []
+    for tier in ["all", *tiers]:
+        ks = [k for k in keys if tier == "all" or by[k + (cameras,)]["tier"] == tier]
+        row = {"tier": tier, "runs": len(ks)}
+        for name, cfg in (("truth", truth), ("cameras", cameras)):
+            n = sum(by[k + (cfg,)]["exec_pct"] > 0 for k in ks)
+            row[f"exec_{name}_pct"] = 100.0 * n / max(1, len(ks))
+            row[f"exec_{name}_ci"] = wilson(n, len(ks))
+        row["ratio"] = row["exec_cameras_pct"] / max(row["exec_truth_pct"], 1e-9)
+        cam = [by[k + (cameras,)] for k in ks]
+        pos = [r["perc_pos_err_mm"] for r in cam if r.get("perc_pos_err_mm") is not None]
+        rot = [r["perc_angle_err_deg"] for r in cam if r.get("perc_angle_err_deg") is not None]
+        row.update(pos_p50_mm=_pct(pos, 50), pos_p95_mm=_pct(pos, 95), pos_max_mm=_pct(pos, 100),
+                   rot_p50_deg=_pct(rot, 50), rot_p95_deg=_pct(rot, 95),
+                   rot_max_deg=_pct(rot, 100))  # fmt: skip
+        rows.append(row)
+
+    def err(k):
+        r = by[k + (cameras,)]
+        return {"task": k[0], "seed": k[1], "note": r["note"],
+                "pos_err_mm": r.get("perc_pos_err_mm"),
+                "angle_err_deg": r.get("perc_angle_err_deg")}  # fmt: skip
+
+    lost = [
+        err(k)
+        for k in keys
+        if by[k + (truth,)]["exec_pct"] > 0 and not by[k + (cameras,)]["exec_pct"] > 0
+    ]
+    gained = [
+        err(k)
+        for k in keys
+        if by[k + (cameras,)]["exec_pct"] > 0 and not by[k + (truth,)]["exec_pct"] > 0
+    ]
+    return {"command": sweep.get("command", ""), "date": sweep.get("date", ""),
+            "machine": sweep.get("machine", ""), "truth": truth, "cameras": cameras,
+            "rows": rows, "lost": lost, "gained": gained}  # fmt: skip
+
+
+def exec_markdown(ex: dict) -> list[str]:
+    lines = [
+        "## Suite Exec with and without the cameras",
+        "",
+        f"From the suite sweep `{ex['command']}` ({ex['date']}, {ex['machine']}): each task and "
+        f"seed planned in `{ex['truth']}` (the task file's pose) and in `{ex['cameras']}` (the "
+        "object's pose registered from the two noisy simulated cameras; the plan and its "
+        "rehearsal in that world, the 2 ms verification and the execution in the task file's), "
+        "executed in the twin's physics. Goal: Exec from the cameras >= 0.9 x Exec from the "
+        "task file's pose on the easy and medium tiers.",
+        "",
+        "| tier | runs | Exec, task file's pose [95 % CI] | Exec, cameras [95 % CI] | ratio | "
+        "pose error p50 / p95 / max [mm] | [deg] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in ex["rows"]:
+        ct, cc = r["exec_truth_ci"], r["exec_cameras_ci"]
+        lines.append(
+            f"| {r['tier']} | {r['runs']} | {r['exec_truth_pct']:.1f} [{ct[0]:.0f}, {ct[1]:.0f}] | "
+            f"{r['exec_cameras_pct']:.1f} [{cc[0]:.0f}, {cc[1]:.0f}] | {r['ratio']:.2f} | "
+            f"{r['pos_p50_mm']:.1f} / {r['pos_p95_mm']:.1f} / {r['pos_max_mm']:.1f} | "
+            f"{r['rot_p50_deg']:.1f} / {r['rot_p95_deg']:.1f} / {r['rot_max_deg']:.1f} |"
+        )
+    lines.append("")
+    for what, items in (("Executed from the task file's pose, not from the cameras", ex["lost"]),
+                        ("Executed from the cameras, not from the task file's pose",
+                         ex["gained"])):  # fmt: skip
+        if not items:
+            continue
+        lines += [f"{what}:", ""]
+        for r in items:
+            e = ("" if r["pos_err_mm"] is None else
+                 f" (estimate {r['pos_err_mm']:.1f} mm, {r['angle_err_deg']:.1f} deg)")  # fmt: skip
+            lines.append(f"- {r['task']} seed {r['seed']}{e}: {r['note'] or 'executed'}")
+        lines.append("")
+    return lines
+
+
+def run_bench(quick: bool, seeds, out: str | Path | None, command: str, sweep=None) -> dict:
     load0 = loadavg()
     t0 = time.perf_counter()
     runs = []
@@ -204,6 +296,8 @@ def run_bench(quick: bool, seeds, out: str | Path | None, command: str) -> dict:
         "rows": rows,
         "runs": runs,
     }
+    if sweep is not None:
+        payload["exec"] = exec_section(sweep)
     if out is not None:
         write_results(out, payload, markdown(payload))
     a = rows[0]
@@ -222,11 +316,25 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help="4 suite tasks per tier")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="noise seeds")
     p.add_argument("--out", default="results/perception_bench", help="path stem for .json/.md")
+    p.add_argument(
+        "--exec", default=None, metavar="SWEEP_JSON",
+        help="a suite sweep of sim and sim:perception=cameras (benchmarks.suite --configs sim "
+        "sim:perception=cameras): adds suite Exec with and without the cameras",
+    )  # fmt: skip
     args = p.parse_args(argv)
     cmd = "python -m benchmarks.perception" + (" --quick" if args.quick else "")
     if args.seeds != [0, 1]:
         cmd += " --seeds " + " ".join(map(str, args.seeds))
-    run_bench(args.quick, args.seeds, args.out, cmd)
+    sweep = None
+    if args.exec is not None:
+        try:
+            sweep = json.loads(Path(args.exec).read_text())
+            exec_section(sweep)
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            print(f"error: --exec {args.exec}: not a readable suite sweep ({e})", file=sys.stderr)
+            return 2
+        cmd += f" --exec {args.exec}"
+    run_bench(args.quick, args.seeds, args.out, cmd, sweep)
     return 0
 
 

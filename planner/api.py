@@ -448,6 +448,7 @@ def perception_scores(task, est) -> dict:
                                object_symmetries(task))  # fmt: skip
     return {"source": "cameras", "fitness": float(est.fitness),
             "rmse_mm": 1000.0 * float(est.rmse_m), "timings_s": dict(est.timings_s),
+            "lift_mm": 1000.0 * float(est.lift_m),
             "T_world_object_estimate": np.asarray(est.T_world_object).tolist(),
             # the estimate against the task file's pose (known here: the twin is the truth)
             "pos_err_mm": 1000.0 * e_pos, "angle_err_deg": e_ang}  # fmt: skip

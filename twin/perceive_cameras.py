@@ -63,6 +63,9 @@ ICP_ITERS = 15
 SHIFT_M = 0.006  #: [m] the final starts' shifts
 INLIER_M = 0.005  #: [m] fitness: points within this distance of the registered surface
 MAX_CLOUD = 1500  #: cloud points used by the refinement at most
+#: an estimate sunk into what the object stands on by up to this is lifted out of it [m]
+REST_MAX_M = 0.005
+REST_CLEAR_M = 0.0002  #: ... and left this far above it [m]
 
 
 @dataclass
@@ -76,6 +79,7 @@ class PoseEstimate:
     clouds: dict
     rmse_m: float = float("nan")  #: RMS distance of the inliers
     free_space_violation: float = float("nan")  #: fraction of model points seen through
+    lift_m: float = 0.0  #: how far the registered pose was lifted onto its support (rest_on)
     masks: dict = field(default_factory=dict, repr=False)  #: camera -> (H, W) bool
     depths: dict = field(default_factory=dict, repr=False)  #: camera -> noisy depth
     timings_s: dict = field(default_factory=dict)  #: render, segment, register, total
@@ -300,6 +304,29 @@ def penetration(T_world_object: np.ndarray, M: np.ndarray, hulls, depth: float =
     return float(inside.mean())
 
 
+def rest_on(T_world_object: np.ndarray, M: np.ndarray, hulls, max_lift: float = REST_MAX_M):
+    """(T, lift [m]): the pose lifted straight up, by the least amount that takes every model
+    point out of the static geoms (plus REST_CLEAR_M), where that is at most `max_lift`;
+    else the pose unchanged and lift 0. A view from above misses the face the object stands
+    on, so its registration may sink a millimetre into the table or a stand; the object rests
+    on it, and a planner given a pose inside a fixture finds every grasp's lift colliding."""
+    Pw = M @ T_world_object[:3, :3].T + T_world_object[:3, 3]
+    need = 0.0
+    for n, h in hulls:
+        g = Pw @ n.T - h  # (N, F) signed distances to the hull's face planes; inside: all < 0
+        inside = g.max(axis=1) < 0
+        up = n[:, 2] > 1e-6
+        if not inside.any() or not up.any():
+            continue
+        # per point inside, the least lift that takes it out through a face facing up
+        need = max(need, float((-g[inside][:, up] / n[up, 2]).min(axis=1).max()))
+    if need <= 0.0 or need > max_lift:
+        return T_world_object, 0.0
+    T = np.array(T_world_object, float)
+    T[2, 3] += need + REST_CLEAR_M
+    return T, need + REST_CLEAR_M
+
+
 def register(
     cloud: np.ndarray,
     M: np.ndarray,
@@ -451,6 +478,7 @@ def estimate_object_pose(
         T, fit, rmse, fsv = register(
             fused, M, Nm, rig.cameras, depths, seed=seed, hulls=hulls, view_dir=view
         )
+        T, lift = rest_on(T, M, hulls)
         t_end = time.perf_counter()
     finally:
         if own:
@@ -461,6 +489,7 @@ def estimate_object_pose(
         clouds=clouds,
         rmse_m=rmse,
         free_space_violation=fsv,
+        lift_m=lift,
         masks=masks,
         depths={c.name: z for c, z in zip(rig.cameras, depths, strict=True)},
         timings_s={

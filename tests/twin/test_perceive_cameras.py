@@ -113,3 +113,33 @@ def test_the_estimate_is_seeded(cup, cup_estimate):
     again = estimate_object_pose(cup, seed=0)
     assert np.array_equal(again.T_world_object, cup_estimate.T_world_object)
     assert again.fitness == cup_estimate.fitness
+
+
+def test_an_estimate_sunk_into_its_support_is_lifted_onto_it():
+    """rest_on: a model 1 mm (and a tilted one, a corner 1 mm) inside a stand's plate is lifted
+    by the least amount that takes it out, plus the clearance; one 8 mm inside (not a
+    registration's slip) or clear of it is left as it is."""
+    from twin.perceive_cameras import REST_CLEAR_M, rest_on
+
+    # a plate, the box [-0.1, 0.1]^2 x [0, 0.02]: its six faces as (normals, offsets)
+    n = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+    plate = (n, np.array([0.1, 0.1, 0.1, 0.1, 0.02, 0.0]))
+    g = np.linspace(-0.02, 0.02, 9)
+    M = np.array([[x, y, z] for x in g for y in g for z in (0.0, 0.04)])  # a 4 cm cube's faces
+    T = np.eye(4)
+    T[2, 3] = 0.02 - 0.001
+    T2, lift = rest_on(T, M, [plate])
+    assert lift == pytest.approx(0.001 + REST_CLEAR_M, abs=1e-9)
+    assert T2[2, 3] == pytest.approx(0.02 + REST_CLEAR_M, abs=1e-9)
+    assert np.array_equal(T2[:3, :3], T[:3, :3]) and np.array_equal(T2[:2, 3], T[:2, 3])
+    tilt = np.eye(4)
+    tilt[:3, :3] = Rotation.from_euler("x", np.arcsin(0.001 / 0.02)).as_matrix()
+    tilt[2, 3] = 0.02  # the bottom's lowest edge 1 mm into the plate
+    _, lift = rest_on(tilt, M, [plate])
+    assert lift == pytest.approx(0.001 + REST_CLEAR_M, abs=2e-5)
+    deep = T.copy()
+    deep[2, 3] = 0.02 - 0.008
+    assert rest_on(deep, M, [plate]) == (deep, 0.0)
+    clear = T.copy()
+    clear[2, 3] = 0.021
+    assert rest_on(clear, M, [plate]) == (clear, 0.0)
