@@ -138,6 +138,12 @@ class TupleFilter:
             other = x.geom1 if x.geom2.startswith(robot) else x.geom2
             cnt[f"{x.kind}: {'the other arm' if x.kind == 'robot-robot' else other}"] += 1
 
+    def _likeliest(self, arm, sol, i) -> np.ndarray:
+        """The IK branch of pose i nearest the arm's home (the one a blocker is named from: the
+        first branch listed is often an elbow-down one that only meets the table)."""
+        ok = np.flatnonzero(sol.ok[i])
+        return sol.q[i, ok[np.argmin(wrapped_l1(sol.q[i, ok], self.home[arm]))]]
+
     def _nearest_free(self, arm, sol, i, q_ref, state, ctx) -> np.ndarray | None:
         """The IK branch of a pre-pose nearest q_ref (the one the motion's straight move
         stays on), when it exists and is free; else None."""
@@ -185,8 +191,7 @@ class TupleFilter:
             return GraspCheck(arm, [], w, G, "pk_ik")
         br = self._free_branches(arm, s.q[i], s.ok[i], state, ctx)
         if not br:
-            j = int(np.flatnonzero(s.ok[i])[0])
-            self._blocked("pk_collision", arm, s.q[i, j], state, ctx)
+            self._blocked("pk_collision", arm, self._likeliest(arm, s, i), state, ctx)
             return GraspCheck(arm, [], w, G, "pk_collision")
         br.sort(key=lambda q: l1(q, home[arm]))
         if not self.check_pre_poses:
@@ -233,8 +238,7 @@ class TupleFilter:
             return GraspCheck(arm, [], w, G, "pl_ik")
         br = self._free_branches(arm, s.q[i], s.ok[i], state, ctx)
         if not br:
-            j = int(np.flatnonzero(s.ok[i])[0])
-            self._blocked("pl_collision", arm, s.q[i, j], state, ctx)
+            self._blocked("pl_collision", arm, self._likeliest(arm, s, i), state, ctx)
             return GraspCheck(arm, [], w, G, "pl_collision")
         if not self.check_pre_poses:
             return GraspCheck(arm, br, w, G)

@@ -157,6 +157,15 @@ class SceneConfig:
     #: one batch, for the best `placement_handover_poses` intermediate poses)
     placement_second: tuple = ("direct", "handover")
     placement_handover_poses: int = 2
+    #: when nothing is feasible: antipodal candidates drawn on the object to check each end
+    #: (the pick at the initial pose, the place at the target) densely and exactly, every arm
+    #: (Reasons.end_check): an end that none of them can grasp is blocked for every strategy,
+    #: and the reason says so; free picks it finds feed a placement (0: off). On three medium
+    #: suite tasks with no plan the selection's notes named the wrong end (a bottle's pick,
+    #: though only its place was blocked) or blamed its candidates' quality; 20 000 candidates
+    #: found no free grasp at the two blocked ends either, and at suite_medium_00 3000 found
+    #: the pick family (1 in 562) that its placement then planned and executed from
+    end_candidates: int = 3000
 
     def __post_init__(self):
         if self.strategy not in SCENE_STRATEGIES:
@@ -169,10 +178,11 @@ class SceneConfig:
         if min(self.proposals, self.keep, self.handovers, self.max_batches,
                self.feasible_batches, self.starved_boost, self.starved_proposals,
                self.rolls, self.placement_poses, self.placement_checked,
-               self.placement_keep) < 1 or self.geometric < 0:  # fmt: skip
+               self.placement_keep) < 1 or min(self.geometric,
+                                                self.end_candidates) < 0:  # fmt: skip
             raise ValueError(
                 "proposals, keep, handovers, max_batches, feasible_batches, the starved boosts, "
-                "rolls and the placement counts must be >= 1, geometric >= 0"
+                "rolls and the placement counts must be >= 1, geometric and end_candidates >= 0"
             )
         if not 0.0 <= self.w_conf <= 1.0 or self.starved_boost < 1:
             raise ValueError("0 <= w_conf <= 1 and starved_boost >= 1 are required")

@@ -364,13 +364,34 @@ class SceneSelection(GraspProposals, GraspScreen, Pairing, Reasons, OneArm, Plac
             timing["placement_s"] = self.clock() - t_p
             sel.cf += len(found["placement"])
             sel.n += counts["placement_checked"]
-        sel.screen |= {k: v for k, v in counts.items() if k.startswith(("direct", "placement"))}
+        ends = None
+        if not any(found.values()) and sc.end_candidates:
+            # nothing feasible: each end checked densely; where the start has free picks the
+            # selection's candidates missed (a grasp family 1 in 500 of them), a placement
+            # from those (set down, then picked up again or handed over)
+            t_e = self.clock()
+            ends = self.end_check(cfg, sc, st, want=sc.placement_keep)
+            timing["end_check_s"] = self.clock() - t_e
+            picks = ends["pick"]["G"]
+            if sc.strategy in ("auto", "placement") and picks and ends["place"]["free"]:
+                t_p = self.clock()
+                found["placement"] = self.placement_tuples(cfg, sc, st, grasps=np.stack(picks))
+                timing["placement_s"] += self.clock() - t_p
+                sel.cf += len(found["placement"])
+        sel.screen |= {k: v for k, v in counts.items()
+                       if k.startswith(("direct", "placement", "end_"))}  # fmt: skip
         if any(found.values()):
             self._choose(sel, found, sc)
             sel.feasible = True
             handover = found.get("handover", [])
             if log is not None and handover:
                 self._log_final(log, handover)
+        elif ends is not None and (why := self.end_reason(ends)):
+            # an end no grasp can take: no strategy can do the task (the selection's own
+            # counts would blame its candidates' quality, or the other end)
+            sel.reason = {"direct": "no feasible one-arm tuple: ",
+                          "placement": "no feasible placement: "}.get(
+                              sc.strategy, "no feasible tuple: ") + why  # fmt: skip
         elif sc.strategy == "direct":
             sel.reason = "no feasible one-arm tuple: " + self.direct_reason(counts)
         elif sc.strategy == "placement":

@@ -138,10 +138,11 @@ class Placement:
             out[arm] = cost
         return out
 
-    def placement_tuples(self, cfg, sc, st) -> list[Candidate]:
-        """The exact-feasible placement tuples, the least travel first (at most 10)."""
+    def placement_tuples(self, cfg, sc, st, grasps=None) -> list[Candidate]:
+        """The exact-feasible placement tuples, the least travel first (at most 10). grasps:
+        the object-frame grasps to try (default: OneArm.direct_grasps)."""
         counts: Counter = st.counts
-        G = self.direct_grasps(st, sc, cfg.seed, cfg.max_pad_tilt_deg)
+        G = self.direct_grasps(st, sc, cfg.seed, cfg.max_pad_tilt_deg) if grasps is None else grasps
         mids = self.intermediate_poses(sc)
         counts["placement_resting"] = len(self.resting_poses)
         counts["placement_poses"] = len(mids)

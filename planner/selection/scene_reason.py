@@ -9,7 +9,12 @@ from collections import Counter
 
 import numpy as np
 
-from planner.selection.scene_base import GRASP_FAULTS
+from planner.selection.scene_base import GEOMETRIC_CONE_DEG, GRASP_FAULTS, USES
+from twin.cell import ARMS
+
+#: what an end's exact check lost a grasp to, for the reason line
+_END_LOSS = {"ik": "have no IK solution", "collision": "collide at the grasp",
+             "pre": "collide on the approach, the lift or closing"}  # fmt: skip
 
 
 class Reasons:
@@ -31,6 +36,111 @@ class Reasons:
             elif not geom.startswith(("left/", "right/")):
                 names[geom] += v
         return [n for n, _ in names.most_common(3)]
+
+    def end_check(self, cfg, sc, st, want: int = 1) -> dict:
+        """Each end checked densely when nothing was feasible: `sc.end_candidates` antipodal
+        grasps on the object (centred, every grasp label and the pad tilt passed), at the
+        pick (initial pose) and the place (target), for every arm, with the exact checks the
+        selection uses (TupleFilter.pick_check / place_check: key pose, pre-pose, lift or
+        release), the clearest first, until `want` pass per arm. Every strategy picks at the
+        one and places at the other, so an end with none free is blocked for all of them.
+        -> use -> {"grasps": n, "free": arms with a free grasp, "G": the free grasps (object
+        frame), "lost": arm -> Counter, "blockers": [fixture names]}; an end the selection
+        already has exact-feasible grasps of is not checked again ({"free": those arms})."""
+        from planner.grasp.labels import antipodal_candidates
+
+        f, out = self.s.filter, {}
+        G = None
+        for u in USES:
+            have = [a for a in st.arms_for[u] if st.pools[(u, a)].G]
+            if have:
+                out[u] = {"grasps": 0, "free": have, "lost": {}, "blockers": [], "G": []}
+                st.counts[f"end_{u}_free_arms"] = len(have)
+                continue
+            if G is None:
+                rng = np.random.default_rng([int(cfg.seed), 3])
+                G = antipodal_candidates(self.s.labeler.obj, sc.end_candidates, rng,
+                                         cone_deg=GEOMETRIC_CONE_DEG)  # fmt: skip
+                G, _ = self.centre(G)
+                lab = self.s.labeler.label(G)
+                tilt = np.degrees(np.arccos(np.clip(lab.cos_cone, -1.0, 1.0)))
+                G = G[(lab.reason == 0) & (tilt <= cfg.max_pad_tilt_deg)]
+            T = self.T_obj[u] @ G
+            order = np.argsort(-self.sdf_clearance(T), kind="stable") if len(G) else []
+            pre = "pk" if u == "pick" else "pl"
+            stage = f"{pre}_collision"
+            before = Counter(f.blockers.get(stage, Counter()))
+            res = {"grasps": len(G), "free": [], "lost": {}, "blockers": [], "G": []}
+            for arm in ARMS:
+                other = next(a for a in ARMS if a != arm)
+                sol = f.pick_ik(arm, T) if u == "pick" else f.place_ik(arm, T)
+                lost = Counter()
+                for i in order:
+                    if not sol[pre].ok[i].any():
+                        lost["ik"] += 1
+                        continue
+                    if u == "pick":
+                        c = f.pick_check(arm, other, i, sol, T[i])
+                    else:
+                        c = f.place_check(arm, other, i, sol, T[i], direct=sc.direct_place)
+                    if c.ok:
+                        if arm not in res["free"]:
+                            res["free"].append(arm)
+                        res["G"].append(G[i])
+                        if lost["free"] + 1 == want:
+                            break
+                        lost["free"] += 1
+                        continue
+                    lost[c.lost.removeprefix(f"{pre}_")] += 1
+                lost.pop("free", None)
+                res["lost"][arm] = lost
+            hit = Counter(f.blockers.get(stage, Counter()))
+            hit.subtract(before)
+            names = Counter()
+            for k, v in hit.items():
+                kind, _, geom = k.partition(": ")
+                if v > 0 and kind == "robot-scene":
+                    names[geom] += v
+            res["blockers"] = [n for n, _ in names.most_common(3)]
+            out[u] = res
+            st.counts[f"end_{u}_grasps"] = len(G)
+            st.counts[f"end_{u}_free_arms"] = len(res["free"])
+        return out
+
+    def end_reason(self, ends: dict) -> str | None:
+        """One line for the ends no grasp can take (end_check), None when both have one."""
+        parts = []
+        for u in USES:
+            e = ends.get(u)
+            if e is None or e["free"]:
+                continue
+            if e["grasps"] and all(set(c) <= {"ik"} for c in e["lost"].values()):
+                continue  # none in reach of any arm: the reach reason says where and why
+            if not e["grasps"]:
+                parts.append(f"no {u} grasp: no grasp sampled on the object passes the labels")
+                continue
+            lost = "; ".join(
+                f"{arm} arm: " + ", ".join(f"{v} {_END_LOSS.get(k, k)}"
+                                           for k, v in e["lost"][arm].most_common() if v)
+                for arm in ARMS if e["lost"].get(arm)
+            )  # fmt: skip
+            at = "at its initial pose" if u == "pick" else "at the target pose"
+            line = (
+                f"no {u} grasp is free for either arm: of {e['grasps']} grasps sampled "
+                f"densely on the object (antipodal, every grasp label passed) {at}, {lost}"
+            )
+            if e["blockers"]:
+                line += f" (most against {', '.join(e['blockers'])})"
+            parts.append(line)
+        if not parts:
+            return None
+        blocked = {u for u in USES if ends.get(u) is not None and not ends[u]["free"]}
+        ways = (("pick", "starts with this pick"), ("place", "ends with this place"))
+        must = " and ".join(w for u, w in ways if u in blocked)
+        return (
+            "; ".join(parts) + f"; every strategy (handover, one arm, placement) {must}, so "
+            "this gripper cannot do the task: give it room there or change the pose"
+        )
 
     def reason(self, sel, counts: Counter, arms_for: dict) -> str:
         """One line that says which pose fails, why, and what to change."""

@@ -2,6 +2,7 @@
 the filter, and the failure reason of an unreachable task."""
 
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -656,3 +657,38 @@ def test_out_of_reach_only_when_no_arm_reaches_the_grasp_itself(cup):
     assert "left arm 7, right arm 6 reach the grasp" in why and "\n" not in why
     c.update(pick_left_ik_grasp=7, pick_right_ik_grasp=6)  # now none reaches the grasp either
     assert "is out of reach of either arm: 384 of 384" in ss.reason(None, c, arms)
+
+
+# --- an end no grasp can take --------------------------------------------------------------
+#: a box on the table in a closed cage of four walls and a lid (5 mm of room): no gripper
+#: gets in; the target free on the table in front of the right arm
+CAGED = """<mujoco><worldbody>
+<geom name="cage_w" type="box" pos="-0.345 0.55 0.04" size="0.005 0.05 0.04"/>
+<geom name="cage_e" type="box" pos="-0.255 0.55 0.04" size="0.005 0.05 0.04"/>
+<geom name="cage_s" type="box" pos="-0.3 0.495 0.04" size="0.05 0.005 0.04"/>
+<geom name="cage_n" type="box" pos="-0.3 0.605 0.04" size="0.05 0.005 0.04"/>
+<geom name="cage_lid" type="box" pos="-0.3 0.55 0.085" size="0.05 0.06 0.005"/>
+<body name="object" pos="-0.3 0.55 0.03"><freejoint/><geom type="box" size="0.03 0.04 0.03"/></body>
+<body name="target" mocap="true" pos="0.3 0.5 0.04" quat="0.7071 0.7071 0 0"/>
+</worldbody></mujoco>"""
+
+
+def test_a_blocked_end_is_checked_densely_and_named_for_every_strategy(tmp_path):
+    """Nothing feasible: each end is checked densely with the exact checks (Reasons.end_check);
+    the caged start has no free grasp for either arm, the free target has, and the reason
+    says the pick is blocked for every strategy (not the candidates' quality)."""
+    path = tmp_path / "caged.xml"
+    path.write_text(CAGED)
+    sel = Selector(str(path))
+    sc = replace(SMALL, strategy="auto", end_candidates=400, direct_candidates=200,
+                 placement_poses=24, placement_checked=2)  # fmt: skip
+    s = sel.select(SamplerConfig(mode=SCENE, seed=0, scene=sc))
+    assert not s.feasible
+    assert s.screen["end_pick_grasps"] > 50 and s.screen["end_pick_free_arms"] == 0
+    assert s.screen["end_place_free_arms"] >= 1
+    assert s.reason.startswith("no feasible tuple: no pick grasp is free for either arm")
+    assert "starts with this pick" in s.reason and "ends with this place" not in s.reason
+    assert "cage_" in s.reason and "\n" not in s.reason
+    from executor.metrics import plan_failure_class
+
+    assert plan_failure_class(s.reason) == "no pick grasp"
