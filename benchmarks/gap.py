@@ -15,11 +15,17 @@ sample free, as the suite's runs):
   (TupleFilter.check_pre_poses), so CF counts what the paper's filter would, and Succ shows
   what the motion then makes of those tuples.
 
-What remains after both is the grasp prior (the paper samples GraspGen's released
-checkpoint; ours is trained here on the CPU, docs/models/), the cell (arm bases, reach,
-the table) and the collision geometry; none of these can be switched here (no GraspGen
-weights can be downloaded, there is one cell), so the table names the residual, it does
-not split it.
+- the grasp prior: the paper samples GraspGen's released checkpoint, ours is trained here
+  on the CPU (docs/models/). `antipodal proposals` puts 2 N geometric antipodal grasps on
+  the object (planner.grasp.labels.antipodal_candidates) in place of the prior's samples
+  (SamplerConfig.proposals): the same k x M guided steps move them by the energies' capped
+  gradients with the prior's term off (no eps, no noise), and the same filter, grasp gate
+  and ranking follow. Where they do as well as the prior, the learned prior is not what
+  the gap is made of.
+
+What remains is the cell (arm bases, reach, the table) and the collision geometry; neither
+can be switched here (there is one cell, and no cuRobo), so the table names that residual,
+it does not split it.
 """
 
 from __future__ import annotations
@@ -35,12 +41,19 @@ from benchmarks import source_commit
 from link.resources import SUITE_DIR
 from planner.api import PlanConfig, Planner
 from planner.motion.verify import verify_plan
+from planner.selection.sampler import SamplerConfig
 from twin.files import machine, write_results
 from twin.task import BUILTIN_TASKS
 
 #: the paper's Table I, BiCompoDiff-Full
 PAPER_FULL = {"succ_pct": 63.3, "cf": 106.0}
-VARIANTS = {"as built": True, "key poses only": False}  #: name -> check_pre_poses
+#: name -> (check_pre_poses, SamplerConfig.proposals)
+VARIANTS = {
+    "as built": (True, "prior"),
+    "key poses only": (False, "prior"),
+    "antipodal proposals": (True, "antipodal"),
+    "antipodal, key poses only": (False, "antipodal"),
+}
 
 
 def groups(suite_n: int, builtin_seeds: int) -> dict[str, list[tuple[str, int]]]:
@@ -52,12 +65,13 @@ def groups(suite_n: int, builtin_seeds: int) -> dict[str, list[tuple[str, int]]]
     }
 
 
-def run_one(planner: Planner, seed: int, pre: bool) -> dict:
+def run_one(planner: Planner, seed: int, pre: bool, proposals: str = "prior") -> dict:
     """One selection and the chosen tuple's motion with the filter's pre-pose checks on or
-    off -> {cf, feasible, succ}."""
+    off and the grasps from the prior or antipodal candidates -> {cf, feasible, succ}."""
     planner.selector.filter.check_pre_poses = pre
+    sc = SamplerConfig(mode="full", proposals=proposals)
     cfg = PlanConfig(mode="full", seed=seed, attempts=1, alternatives=0, trace=False,
-                     rehearse=0)  # fmt: skip
+                     rehearse=0, sampler=sc)  # fmt: skip
     res = planner.run(cfg)
     sel = res.selection
     succ = bool(res.ok and verify_plan(res.plan, planner.scene).ok)
@@ -88,7 +102,9 @@ def markdown(doc: dict) -> str:
         "The method's Full configuration (k = 3, M = 5, N = 200), one seed per run, the "
         "chosen tuple only; Succ: motion planned and every 2 ms sample free; CF: feasible "
         "tuples of 200. `key poses only`: the filter's pre-pose checks off (the paper "
-        "filters the key poses alone). benchmarks/gap.py says what each term is.",
+        "filters the key poses alone); `antipodal`: geometric antipodal grasps in place of "
+        "the prior's samples, moved by the energies alone. benchmarks/gap.py says what each "
+        "term is.",
         "",
         "| set-up | tasks | runs | CF | feasible % | Succ % | tuples of 200 lost per filter "
         "(mean, largest 3) |",
@@ -107,9 +123,10 @@ def markdown(doc: dict) -> str:
     md += [
         "",
         "`tasks`: built-in against suite easy, as built. `filter`: key poses only against as "
-        "built, on the built-in tasks. `residual`: the paper against key poses only on the "
-        "built-in tasks: the grasp prior (GraspGen's checkpoint against ours, trained here), "
-        "the cell and the collision geometry, not separable here.",
+        "built, on the built-in tasks. `prior`: antipodal proposals against as built (the "
+        "prior's samples against geometric ones; positive: the learned prior does better), "
+        "per task group. `residual`: the paper against key poses only on the built-in "
+        "tasks: GraspGen's prior against ours, the cell and the collision geometry.",
         "",
     ]
     return "\n".join(md)
@@ -131,11 +148,11 @@ def main(argv=None) -> int:
         planners: dict[str, Planner] = {}
         for task, seed in items:
             pl = planners.get(task) or planners.setdefault(task, Planner(task))
-            for variant, pre in VARIANTS.items():
-                r = run_one(pl, seed, pre) | {"task": pl.task.name, "seed": seed,
+            for variant, (pre, proposals) in VARIANTS.items():
+                r = run_one(pl, seed, pre, proposals) | {"task": pl.task.name, "seed": seed,
                                               "group": group, "variant": variant}  # fmt: skip
                 runs.append(r)
-                print(f"[gap] {group:10s} {r['task']} seed {seed} {variant:15s} CF {r['cf']:3d} "
+                print(f"[gap] {group:10s} {r['task']} seed {seed} {variant:25s} CF {r['cf']:3d} "
                       f"{'Succ' if r['succ'] else '-- ' + r['note'][:70]}", flush=True)  # fmt: skip
             if group != "built-in":  # one seed each: free the task's models
                 planners.pop(task)
@@ -156,6 +173,15 @@ def main(argv=None) -> int:
         ),
         "filter (key poses only vs as built)": diff(
             by["built-in", "key poses only"], by["built-in", "as built"]
+        ),
+        "prior, built-in (as built vs antipodal proposals)": diff(
+            by["built-in", "as built"], by["built-in", "antipodal proposals"]
+        ),
+        "prior, suite easy (as built vs antipodal proposals)": diff(
+            by["suite easy", "as built"], by["suite easy", "antipodal proposals"]
+        ),
+        "prior, key poses only, built-in (prior vs antipodal)": diff(
+            by["built-in", "key poses only"], by["built-in", "antipodal, key poses only"]
         ),
         "residual (paper vs key poses only)": diff(PAPER_FULL, by["built-in", "key poses only"]),
     }

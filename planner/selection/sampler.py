@@ -6,7 +6,8 @@ HO starts from samples in the handover region and moves by energy gradients only
 For t > k: plain reverse diffusion. For t <= k: M refinements, each computing mu from eps,
 adding -sum_i lambda_i grad C_i (at mu) and sigma_t z for PK/PL; only the M-th refinement
 advances to t - 1. Modes: full (all gradients), ho (smoothness gradient only into HO),
-noebm (no energy gradients), nomcmc (M = 1).
+noebm (no energy gradients), nomcmc (M = 1). SamplerConfig.proposals "antipodal" puts
+geometric antipodal grasps in place of the prior's samples (a measure of the prior).
 """
 
 from __future__ import annotations
@@ -31,6 +32,10 @@ from planner.strategies import SCENE_STRATEGIES
 MODES = ("full", "ho", "noebm", "nomcmc")  #: the method's configurations (Algorithm 1)
 SCENE = "scene"  #: the scene-aware selection (planner.selection.scene), the default
 SELECTION_MODES = (*MODES, SCENE)
+#: where the method's PK / PL grasps come from: the grasp prior's reverse diffusion (the
+#: method), or geometric antipodal candidates (planner.grasp.labels.antipodal_candidates) that
+#: the energies then move without the prior (SamplerConfig.proposals)
+PROPOSALS = ("prior", "antipodal")
 BASELINE = "reorientbot"  #: the adapted ReorientBot baseline (planner.selection.baseline)
 CONFIGS = (*SELECTION_MODES, BASELINE)  #: every configuration a selection can run
 
@@ -210,10 +215,22 @@ class SamplerConfig:
     #: guidance at the clean-sample prediction for k < t <= guide_from (0: off, the method)
     guide_from: int = 0
     scene: SceneConfig = field(default_factory=SceneConfig)  #: settings of mode `scene`
+    #: the method's modes: "prior" (the method: PK / PL from the prior's reverse diffusion) or
+    #: "antipodal" (2 N geometric antipodal grasps on the object, closing axes within
+    #: GEOMETRIC_CONE_DEG of the surface normal, take the place of the prior's samples at
+    #: t = k; the k x M guided steps then move them by the same capped energy gradients with
+    #: the prior's term off: no eps, so no 1 / sqrt(alpha) drift and no sigma_t noise, which
+    #: without the prior's score would only diffuse them off the object. The handover
+    #: samples, the filter, the grasp gate and the discriminator's ranking are unchanged.
+    #: The gap benchmark's measure of the learned prior, benchmarks/gap.py)
+    proposals: str = "prior"
 
     def __post_init__(self):
         if self.mode not in CONFIGS:
             raise ValueError(f"mode must be one of {', '.join(CONFIGS)}, got '{self.mode}'")
+        if self.proposals not in PROPOSALS:
+            raise ValueError(f"proposals must be one of {', '.join(PROPOSALS)}, "
+                             f"got '{self.proposals}'")  # fmt: skip
         if self.k < 0 or self.mcmc < 1 or self.pairs < 1:
             raise ValueError("k >= 0, mcmc >= 1 and pairs >= 1 are required")
 
@@ -259,9 +276,36 @@ def sample_handover(ctx: SelectionContext, n: int, gen: torch.Generator) -> torc
 
 
 class GuidedSampler:
-    def __init__(self, ctx: SelectionContext, prior, ik, feats=None):
+    def __init__(self, ctx: SelectionContext, prior, ik, feats=None, grasp_object=None):
+        """grasp_object: the object's GraspObject (planner.grasp.objects), needed only for
+        proposals "antipodal" (the Selector gives its labeler's)."""
         self.ctx, self.prior, self.ik = ctx, prior, ik
         self.feats = feats if feats is not None else prior.encode(ctx.perception.P_object)
+        self.grasp_object = grasp_object
+
+    def antipodal_x(self, n: int, seed: int) -> torch.Tensor:
+        """n geometric antipodal grasps on the object as grasp vectors x (n, D) (the prior's
+        representation only: a fixed map of the pose, no network)."""
+        import numpy as np
+
+        from planner.grasp.labels import antipodal_candidates
+        from planner.selection.scene_base import GEOMETRIC_CONE_DEG
+
+        if self.grasp_object is None:
+            raise ValueError("proposals 'antipodal' need the sampler's grasp_object")
+        rng = np.random.default_rng([int(seed), 2])
+        parts, have = [], 0
+        for _ in range(20):  # a draw keeps the surface points whose line meets an exit
+            G = antipodal_candidates(self.grasp_object, n - have, rng,
+                                     cone_deg=GEOMETRIC_CONE_DEG)  # fmt: skip
+            parts.append(G)
+            have += len(G)
+            if have >= n:
+                break
+        else:
+            raise ValueError(f"only {have} of {n} antipodal candidates on the object")
+        T = torch.as_tensor(np.concatenate(parts)[:n], dtype=torch.float32)
+        return self.prior.from_pose(T, self.feats)
 
     def tuples(self, x_pk, x_pl, v_ho) -> KeyPoseBatch:
         G_pk = self.prior.to_pose(x_pk, self.feats)
@@ -303,19 +347,27 @@ class GuidedSampler:
         D = self.prior.dim
         x = torch.randn(2 * N, D, generator=gen)  # PK rows 0..N-1, PL rows N..2N-1
         v_ho = sample_handover(self.ctx, N, gen)
+        use_prior = cfg.proposals == "prior"
+        steps = sch.timesteps
+        if not use_prior:  # the antipodal grasps stand at t = k; the same handover samples
+            x = self.antipodal_x(2 * N, cfg.seed)
+            steps = [t for t in sch.timesteps if t <= cfg.k]
         M = 1 if cfg.mode == "nomcmc" else cfg.mcmc
         guided = cfg.mode != "noebm"
         smc = Particles(N, cfg.resample, gen) if cfg.resample is not None and guided else None
         self.particles = smc
         evals, step = 0, 0
         terms = None
-        for t in sch.timesteps:
+        for t in steps:
             a, ab, sig = sch.alpha[t], sch.alpha_bar[t], sch.sigma[t]
             reps = M if (t <= cfg.k and guided) else 1
             for _m in range(reps):
-                eps = self.prior.eps(x, t, self.feats)
-                evals += 1
-                mu = (x - (1 - a) / math.sqrt(1 - ab) * eps) / math.sqrt(a)
+                if use_prior:
+                    eps = self.prior.eps(x, t, self.feats)
+                    evals += 1
+                    mu = (x - (1 - a) / math.sqrt(1 - ab) * eps) / math.sqrt(a)
+                else:  # the prior's term off: the energies' gradient step alone
+                    mu = x
                 if guided and cfg.k < t <= cfg.guide_from:
                     # guidance through the clean-sample prediction of an earlier step
                     x0 = (x - math.sqrt(1 - ab) * eps) / math.sqrt(ab)
@@ -334,8 +386,11 @@ class GuidedSampler:
                     if idx is not None:
                         mu = torch.cat([mu[:N][idx], mu[N:][idx]])
                         v_ho = v_ho[idx]
-                z = torch.randn(2 * N, D, generator=gen) if t > 1 else torch.zeros(2 * N, D)
-                x = mu + sig * z
+                if use_prior:
+                    z = torch.randn(2 * N, D, generator=gen) if t > 1 else torch.zeros(2 * N, D)
+                    x = mu + sig * z
+                else:
+                    x = mu
                 step += 1
                 if log is not None:
                     log(step, t, _m, self.tuples(x[:N], x[N:], v_ho), terms)

@@ -52,6 +52,7 @@ class Selector:
         self.labeler = GraspLabeler(
             from_trimesh_parts(task_.name, task_.object_parts(), task_.object_mass)
         )
+        self.sampler.grasp_object = self.labeler.obj  # for proposals "antipodal"
         self.context_s = time.perf_counter() - t0
         self._scene = self._baseline = None
 
@@ -150,7 +151,8 @@ class Selector:
                 "pairs": N,
                 "weights": cfg.weights.as_dict(),
                 "max_pad_tilt_deg": cfg.max_pad_tilt_deg,
-            },  # fmt: skip
+            }
+            | ({} if cfg.proposals == "prior" else {"proposals": cfg.proposals}),  # fmt: skip
             feasible=fr.cf > 0,
             cf=fr.cf,
             n=N,

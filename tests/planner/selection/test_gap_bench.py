@@ -7,7 +7,7 @@ from planner.api import Planner
 
 def test_key_poses_only_never_finds_fewer_tuples_than_the_whole_filter():
     pl = Planner("t_brick")
-    full, keys = (run_one(pl, 0, pre) for pre in VARIANTS.values())
+    full, keys = (run_one(pl, 0, *VARIANTS[v]) for v in ("as built", "key poses only"))
     assert pl.selector.filter.check_pre_poses is False  # the last run's switch held
     assert keys["cf"] >= full["cf"] > 0 and full["succ"]
     assert sum(keys["lost"].values()) <= sum(full["lost"].values())
