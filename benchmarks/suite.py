@@ -314,6 +314,12 @@ def aggregate(name: str, runs: list[dict], **extra) -> dict:
         ),  # fmt: skip
         exec_of_succ=float(exe / succ) if succ else float("nan"),
     )
+    # the runs some strategy could do: all but those whose task has an end no grasp can take
+    graspable = [r for r in runs if r.get("planned") or r.get("failed")
+                 or plan_failure_class(r.get("note", "")) != "end not graspable"]  # fmt: skip
+    row.update(graspable_runs=len(graspable), planned_of_graspable_pct=(
+        100.0 * sum(bool(r.get("planned")) for r in graspable) / len(graspable)
+        if graspable else float("nan")))  # fmt: skip
     return row
 
 
@@ -486,6 +492,11 @@ def markdown(doc: dict) -> str:
         for r in tops:
             lines.append(f"| {r['name']} | {_counts(r.get('plan_failures'))} | "
                          f"{_counts(r.get('failures'))} |")  # fmt: skip
+        lines += ["", "Planned, of the runs whose ends a dense check found graspable (all but "
+                  "`end not graspable`): " + "; ".join(
+                      f"{r['name']} {r['planned_of_graspable_pct']:.1f} % of "
+                      f"{r['graspable_runs']}" for r in tops
+                      if r.get("graspable_runs") is not None) + "."]  # fmt: skip
     lines += ["", f"Runs that crashed (recorded, not lost): {len(failed)}."]
     for r in failed[:20]:
         lines.append(f"- {r['task']} {r['config']} seed {r['seed']}: {r['note']}")

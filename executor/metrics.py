@@ -108,6 +108,9 @@ FAILURE_CLASSES = {
 
 #: why a run got no plan, by the stage and reason that ended it (plan_failure_class)
 PLAN_FAILURE_CLASSES = {
+    "end not graspable": "a dense exact check (SceneConfig.end_candidates antipodal grasps) "
+    "finds no free grasp at the initial pose or the target for either arm, which every "
+    "strategy needs (a rarer grasp may still exist)",
     "no pick grasp": "no grasp at the object's initial pose is free and good enough",
     "no place grasp": "no grasp at the target is free, good enough and approachable",
     "no room for the handover": "picks and places exist, but no handover fits both grippers",
@@ -123,6 +126,7 @@ PLAN_FAILURE_CLASSES = {
 
 _PLAN_RULES = (  # (class, substrings of the one-line reason), first match wins
     ("rehearsal failed", ("rehearsal",)),
+    ("end not graspable", ("so none found a plan",)),
     ("out of reach", ("out of reach of", "out of reach:")),
     ("no pick grasp", ("no pick grasp", "the pick is blocked", "pick grasps have")),
     ("no place grasp", ("no place grasp", "the target at", "place grasps have")),
@@ -150,7 +154,7 @@ def plan_failure_class(reason: str) -> str:
                     "motion limits") and not motion:  # fmt: skip
             continue
         if motion and name in ("out of reach", "no pick grasp", "no place grasp",
-                               "no room for the handover"):  # fmt: skip
+                               "no room for the handover", "end not graspable"):  # fmt: skip
             continue
         if any(k in reason for k in keys):
             return name

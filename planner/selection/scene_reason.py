@@ -139,7 +139,8 @@ class Reasons:
         must = " and ".join(w for u, w in ways if u in blocked)
         return (
             "; ".join(parts) + f"; every strategy (handover, one arm, placement) {must}, so "
-            "this gripper cannot do the task: give it room there or change the pose"
+            "none found a plan (a rarer grasp than these may exist): give it room there or "
+            "change the pose"
         )
 
     def reason(self, sel, counts: Counter, arms_for: dict) -> str:

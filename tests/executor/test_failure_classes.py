@@ -102,6 +102,10 @@ def test_run_metrics_carry_the_class():
         ("motion: segment 'right approach place': samples exceed the limits", "motion limits"),
         ("rehearsal: 3 planned tuples failed their rehearsal in the twin's physics; first: "
          "object dropped at the handover", "rehearsal failed"),
+        ("no feasible tuple: no place grasp is free for either arm: of 1282 grasps sampled "
+         "densely ...; every strategy (handover, one arm, placement) ends with this place, so "
+         "none found a plan (a rarer grasp than these may exist): give it room there",
+         "end not graspable"),
         ("no feasible tuple", "no feasible tuple"),
         ("something new", "other"),
     ],

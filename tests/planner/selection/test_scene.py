@@ -691,4 +691,4 @@ def test_a_blocked_end_is_checked_densely_and_named_for_every_strategy(tmp_path)
     assert "cage_" in s.reason and "\n" not in s.reason
     from executor.metrics import plan_failure_class
 
-    assert plan_failure_class(s.reason) == "no pick grasp"
+    assert plan_failure_class(s.reason) == "end not graspable"
