@@ -126,7 +126,7 @@ PLAN_FAILURE_CLASSES = {
 
 _PLAN_RULES = (  # (class, substrings of the one-line reason), first match wins
     ("rehearsal failed", ("rehearsal",)),
-    ("end not graspable", ("so none found a plan",)),
+    ("end not graspable", ("so none found a plan", "this gripper cannot do the task")),
     ("out of reach", ("out of reach of", "out of reach:")),
     ("no pick grasp", ("no pick grasp", "the pick is blocked", "pick grasps have")),
     ("no place grasp", ("no place grasp", "the target at", "place grasps have")),
