@@ -196,11 +196,15 @@ def icp_point_to_plane(
     Nm: np.ndarray,
     iters: int,
     max_dist,
+    rays: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Batched point-to-plane ICP of the cloud S (N, 3) onto the model (M, normals Nm, its
     KD-tree), from K starts R (K, 3, 3), t (K, 3) (the transform from the cloud's frame to
     the model's). max_dist: the correspondence cut-off [m], a number or a per-iteration
-    callable. Returns the refined R, t."""
+    callable. rays: (N, 3) the unit direction from the camera that saw each point to it (in
+    the cloud's frame: the world's axes); where given, a point is matched only to a model
+    point whose normal faces that camera (a camera sees no face turned away from it).
+    Returns the refined R, t."""
     R, t = R.copy(), t.copy()
     K, N = len(R), len(S)
     for it in range(iters):
@@ -210,7 +214,10 @@ def icp_point_to_plane(
         ok = np.isfinite(d)
         idx = np.where(ok, idx, 0)
         m, n = M[idx].reshape(K, N, 3), Nm[idx].reshape(K, N, 3)
-        w = ok.reshape(K, N, 1).astype(float)
+        ok = ok.reshape(K, N)
+        if rays is not None:  # the model's normal, in the object frame, against R_k ray
+            ok &= np.sum(n * np.einsum("kij,nj->kni", R, rays), axis=-1) < 0
+        w = ok[..., None].astype(float)
         r = np.sum((P - m) * n, axis=-1, keepdims=True)  # (K, N, 1)
         J = np.concatenate([np.cross(P, n), n], axis=-1)  # (K, N, 6)
         Jw = J * w
@@ -251,6 +258,23 @@ def free_space_violation(
         bad += int(np.sum(seen & (Pc[:, 2] < zm - margin)))
         tot += int(np.sum(seen))
     return bad / tot if tot else 0.0
+
+
+def view_rays(cloud: np.ndarray, cams, views) -> np.ndarray:
+    """(N, 3) the unit direction to each point of the fused cloud from the camera that saw it:
+    the camera whose own segmented points (views, one array per camera) come nearest it."""
+    best = np.full(len(cloud), np.inf)
+    rays = np.zeros_like(cloud, dtype=float)
+    for cam, P in zip(cams, views, strict=True):
+        if len(P) == 0:
+            continue
+        d, _ = cKDTree(P).query(cloud)
+        r = cloud - cam.T_world_cam[:3, 3]
+        r /= np.linalg.norm(r, axis=1, keepdims=True)
+        nearer = d < best
+        best[nearer] = d[nearer]
+        rays[nearer] = r[nearer]
+    return rays
 
 
 def _pose_T(R: np.ndarray, t: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -336,20 +360,28 @@ def register(
     seed: int = 0,
     hulls=(),
     view_dir: np.ndarray | None = None,
+    rays: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float, float, float]:
     """T_world_object (4, 4), fitness, inlier RMSE [m] and free-space violation of the model
     (M, normals Nm, object frame) registered to the world cloud (module doc, step 5).
     view_dir: the mean direction from the cameras to the cloud (weighted by the points each
-    view gave), along which the final starts are shifted."""
+    view gave), along which the final starts are shifted. rays: (N, 3) each cloud point's
+    viewing direction (view_rays); where given, ICP matches points only to model faces
+    turned toward the camera that saw them."""
     rng = np.random.default_rng(seed)
     tree = cKDTree(M)
     size = float(np.linalg.norm(M.max(0) - M.min(0)))
     c = cloud.mean(0)
     S = cloud - c  # the cloud about its centroid
+    D = None if rays is None else np.asarray(rays, float)
     if len(S) > MAX_CLOUD:
-        S = S[rng.choice(len(S), MAX_CLOUD, replace=False)]
-    sub = S[rng.choice(len(S), min(GLOBAL_POINTS, len(S)), replace=False)]
-    mid = S[rng.choice(len(S), min(MID_POINTS, len(S)), replace=False)]
+        keep = rng.choice(len(S), MAX_CLOUD, replace=False)
+        S = S[keep]
+        D = None if D is None else D[keep]
+    i_sub = rng.choice(len(S), min(GLOBAL_POINTS, len(S)), replace=False)
+    i_mid = rng.choice(len(S), min(MID_POINTS, len(S)), replace=False)
+    sub, mid = S[i_sub], S[i_mid]
+    D_sub, D_mid = (None, None) if D is None else (D[i_sub], D[i_mid])
     M_few = M[rng.choice(len(M), min(FSV_POINTS, len(M)), replace=False)]
 
     def fsv(R, t, Mx):
@@ -366,7 +398,7 @@ def register(
     # ranked by the truncated distance and the free-space violations
     R0 = _rotations(GLOBAL_ROTATIONS)
     t0 = np.broadcast_to(M.mean(0), (len(R0), 3)).copy()
-    R1, t1 = icp_point_to_plane(sub, R0, t0, tree, M, Nm, 3, 0.5 * size)
+    R1, t1 = icp_point_to_plane(sub, R0, t0, tree, M, Nm, 3, 0.5 * size, D_sub)
     d, _ = tree.query((np.einsum("kij,nj->kni", R1, sub) + t1[:, None, :]).reshape(-1, 3))
     score = np.minimum(d.reshape(len(R1), -1), 0.01).mean(1) / 0.01 + FSV_WEIGHT * fsv(
         R1, t1, M_few
@@ -374,7 +406,7 @@ def register(
     k1 = _distinct(np.argsort(score), R1, t1, REFINE)
     # refine the best distinct ones on more points
     sched = lambda it: max(0.004, 0.03 * (1 - it / 8))  # noqa: E731
-    R2, t2 = icp_point_to_plane(mid, R1[k1], t1[k1], tree, M, Nm, 10, sched)
+    R2, t2 = icp_point_to_plane(mid, R1[k1], t1[k1], tree, M, Nm, 10, sched, D_mid)
     d, _ = tree.query((np.einsum("kij,nj->kni", R2, mid) + t2[:, None, :]).reshape(-1, 3))
     key2 = (d.reshape(len(R2), -1) < INLIER_M).mean(1) - FSV_WEIGHT * fsv(R2, t2, M_few)
     k2 = np.argsort(-key2)[:FINAL]
@@ -391,7 +423,7 @@ def register(
     # a world shift d of the pose: x_obj = R (x - c) + t - R d
     t3 = (t2[k2][:, None, :] - np.einsum("kij,sj->ksi", R2[k2], shifts)).reshape(-1, 3)
     fine = lambda it: max(INLIER_M, 0.02 * (1 - it / 8))  # noqa: E731
-    R3, t3 = icp_point_to_plane(S, R3, t3, tree, M, Nm, ICP_ITERS, fine)
+    R3, t3 = icp_point_to_plane(S, R3, t3, tree, M, Nm, ICP_ITERS, fine, D)
     # the final choice: fitness less the free-space violations and penetrations
     cands = [_pose_T(R, t, c) for R, t in zip(R3, t3, strict=True)]
     best = None
@@ -475,8 +507,9 @@ def estimate_object_pose(
         rays = [(c - cam.T_world_cam[:3, 3]) / np.linalg.norm(c - cam.T_world_cam[:3, 3])
                 for cam in rig.cameras]  # fmt: skip
         view = (w[:, None] * np.array(rays)).sum(0)
+        rays = view_rays(fused, rig.cameras, [clouds[cam.name] for cam in rig.cameras])
         T, fit, rmse, fsv = register(
-            fused, M, Nm, rig.cameras, depths, seed=seed, hulls=hulls, view_dir=view
+            fused, M, Nm, rig.cameras, depths, seed=seed, hulls=hulls, view_dir=view, rays=rays
         )
         T, lift = rest_on(T, M, hulls)
         t_end = time.perf_counter()

@@ -143,3 +143,16 @@ def test_an_estimate_sunk_into_its_support_is_lifted_onto_it():
     clear = T.copy()
     clear[2, 3] = 0.021
     assert rest_on(clear, M, [plate]) == (clear, 0.0)
+
+
+@pytest.mark.parametrize("name", ["suite_medium_03", "suite_medium_14"])
+def test_a_partial_view_is_matched_only_to_the_faces_turned_to_its_camera(name):
+    """Objects against a fixture or in a corner, seen on a quarter of their surface: matched
+    to every model face, the coarse ICP slid the model toward the cameras (the cloud's points
+    on the model's far faces) and no candidate came within 20 mm (25.4 mm / 105 deg and
+    15.6 mm / 88 deg at seed 0 before the cloud's viewing rays were used)."""
+    task = load_task(f"mjcf/tasks/suite/{name}.xml")
+    est = estimate_object_pose(task, seed=0)
+    sym = object_symmetries(task)
+    e_pos, e_rot = pose_errors(est.T_world_object, task.T_world_object_init, sym)
+    assert e_pos < 0.005 and e_rot < 3.0, (e_pos, e_rot)
