@@ -33,6 +33,7 @@ from executor.rehearse import Rehearser
 from executor.replay import replay_plan
 from planner.api import CONFIGS as API_CONFIGS
 from planner.api import PlanConfig, Planner, perceived_task, perception_scores
+from planner.handoff import MotionConfig
 from planner.metrics import travel_bound
 from planner.motion.verify import verify_plan
 from planner.selection import SamplerConfig
@@ -55,7 +56,9 @@ def parse_config(spec: str) -> PlanConfig:
     whole spec, and means what it meant when the committed rows were measured: `scene` hands
     over (the planner's own default is strategy auto: `sim`, PRESETS, is what `make sim`
     runs; "sim:w_stability=1" adds to it; "sim:perception=cameras" plans from the object's
-    pose as the cell's depth cameras see it)."""
+    pose as the cell's depth cameras see it; "sim:profile=fast" with the fast motion profile,
+    MotionConfig.fast(); "sim:half_turn=0" without the gripper's half turns,
+    planner.selection.half_turn)."""
     name, _, more = spec.partition(":")
     if name in PRESETS:  # a named configuration, with further overrides after it
         spec = PRESETS[name] + ("," + more if more else "")
@@ -66,6 +69,12 @@ def parse_config(spec: str) -> PlanConfig:
         if key in ("ik", "strategy", "perception"):
             kw[key] = val
             continue
+        if key == "profile":  # the motion profile (planner.handoff.MotionConfig)
+            if val not in PROFILES:
+                raise ValueError(f"configuration '{spec}': profile must be one of "
+                                 f"{', '.join(PROFILES)}")  # fmt: skip
+            kw["motion"] = PROFILES[val]()
+            continue
         if key in SCENE_SETTINGS:
             if mode != "scene":
                 raise ValueError(f"configuration '{spec}': {key} is a setting of the scene mode")
@@ -73,6 +82,8 @@ def parse_config(spec: str) -> PlanConfig:
                 scene_kw[key] = float(val)
             except ValueError:
                 raise ValueError(f"configuration '{spec}': {key} must be a number") from None
+            if key in SCENE_FLAGS:
+                scene_kw[key] = bool(scene_kw[key])
             continue
         if key not in ("k", "mcmc", "pairs", "rehearse", "alternatives"):
             raise ValueError(
@@ -84,6 +95,9 @@ def parse_config(spec: str) -> PlanConfig:
         except ValueError:
             raise ValueError(f"configuration '{spec}': {key} must be an integer") from None
     kw.setdefault("rehearse", 0)
+    # a configuration names its profile: the sweep's Planner is shared by the configurations
+    # of a task, and keeps the motion configuration it was last given
+    kw.setdefault("motion", MotionConfig())
     if mode == "scene":  # a row named `scene` hands over, as the committed rows did
         kw.setdefault("strategy", "handover")
     kw.setdefault("alternatives", 0)
@@ -100,7 +114,10 @@ def parse_config(spec: str) -> PlanConfig:
 PRESETS = {"sim": "scene:strategy=auto,rehearse=3,alternatives=9"}
 
 #: the scene mode's ranking settings a configuration may name (SceneConfig fields)
-SCENE_SETTINGS = ("w_stability", "stability_margin", "w_conf")
+SCENE_SETTINGS = ("w_stability", "stability_margin", "w_conf", "half_turn")
+SCENE_FLAGS = ("half_turn",)  #: of those, the on / off ones (0 or 1)
+#: the motion profiles a configuration may name (`profile=fast`)
+PROFILES = {"default": MotionConfig, "fast": MotionConfig.fast}
 
 
 def run_one(planner: Planner, twin: Twin, config: str, seed: int, pairs: int | None = None) -> dict:
@@ -145,6 +162,7 @@ def run_one(planner: Planner, twin: Twin, config: str, seed: int, pairs: int | N
         traj_delta_rad=m["traj_delta_rad"],
         traj_len_m=m["traj_len_m"],
         dur_s=m["dur_s"],
+        cycle_s=float(plan.duration),  # the plan home to home (gripper actions not in it)
         motion_time_s=res.motion_time_s,
     )
     bound = travel_bound(plan)

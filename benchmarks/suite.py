@@ -314,6 +314,10 @@ def aggregate(name: str, runs: list[dict], **extra) -> dict:
         ),  # fmt: skip
         exec_of_succ=float(exe / succ) if succ else float("nan"),
     )
+    # the plans' length home to home, median over the planned runs that recorded it
+    cyc = np.array([r.get("cycle_s", np.nan) for r in runs if r["planned"]], float)
+    cyc = cyc[np.isfinite(cyc)]
+    row["cycle_s"] = float(np.median(cyc)) if len(cyc) else float("nan")
     # the runs some strategy could do: all but those whose task has an end no grasp can take
     graspable = [r for r in runs if r.get("planned") or r.get("failed")
                  or plan_failure_class(r.get("note", "")) != "end not graspable"]  # fmt: skip
@@ -371,6 +375,7 @@ COLUMNS = (
     ("traj_delta_rad", "Traj Δ [rad]", "{:.2f}"),
     ("traj_len_m", "Traj len [m]", "{:.2f}"),
     ("dur_s", "Dur [s]", "{:.2f}"),
+    ("cycle_s", "cycle p50 [s]", "{:.2f}"),
     ("pk_conf", "PK conf", "{:.2f}"),
     ("pl_conf", "PL conf", "{:.2f}"),
     ("rg_cost", "RG cost", "{:.3f}"),

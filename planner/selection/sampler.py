@@ -171,6 +171,12 @@ class SceneConfig:
     #: found no free grasp at the two blocked ends either, and at suite_medium_00 3000 found
     #: the pick family (1 in 562) that its placement then planned and executed from
     end_candidates: int = 3000
+    #: each grasp of the tuples handed to motion as it is or turned by pi about its approach
+    #: axis (q6 + pi: the same grip for a gripper symmetric under that turn), whichever gives
+    #: the shorter estimated cycle (planner.selection.half_turn; the cup one-armed in the fast
+    #: profile: 6.41 -> 6.04 s home to home, the method's Traj delta unchanged). Off where the
+    #: gripper or its mount is not symmetric
+    half_turn: bool = True
 
     def __post_init__(self):
         if self.strategy not in SCENE_STRATEGIES:

@@ -41,6 +41,7 @@ import torch
 
 from planner.grasp.labels import REASONS
 from planner.handoff import Roles
+from planner.selection import half_turn
 from planner.selection.energies import KeyPoseBatch, all_terms
 from planner.selection.filter import STAGES
 from planner.selection.geomsdf import PrimitiveSDF, finger_points
@@ -445,6 +446,11 @@ class SceneSelection(GraspProposals, GraspScreen, Pairing, Reasons, OneArm, Plac
         head = [c for r in ranked for c, _, _ in r[:PER_STRATEGY]]
         tail = [c for r in ranked for c, _, _ in r[PER_STRATEGY:]]
         sel.tuples = [c.chosen() for c in (head + tail)[:10]]
+        cell = self.ctx.scene.cell
+        if sc.half_turn and half_turn.applies(cell):
+            turned = [half_turn.fastest_turns(cell, t) for t in sel.tuples]
+            sel.tuples = [t for t, _ in turned]
+            sel.extra["half_turn"] = turned[0][1]
         sel.energies = dict(best.terms) | {"travel": travel}
         sel.extra["grip"] = dict(best.grip)
         sel.composite = comp

@@ -158,6 +158,14 @@ def test_config_overrides_are_parsed_and_bad_ones_refused():
     assert (c.mode, c.perception, c.strategy, c.rehearse) == ("scene", "cameras", "auto", 3)
     with pytest.raises(ValueError, match="perception must be one of"):
         parse_config("sim:perception=lidar")
+    # the profile is always named: a sweep's Planner keeps the motion it was last given
+    assert parse_config("sim:profile=fast").motion.profile == "fast"
+    assert parse_config("sim").motion.profile == "default"
+    assert parse_config("full").motion.profile == "default"
+    with pytest.raises(ValueError, match="profile must be one of"):
+        parse_config("sim:profile=faster")
+    assert parse_config("sim:half_turn=0").sampler.scene.half_turn is False
+    assert parse_config("sim").sampler is None
 
 
 def test_paired_compares_only_the_runs_both_configurations_planned():
