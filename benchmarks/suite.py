@@ -388,7 +388,7 @@ COLUMNS = (
 )
 
 
-PAIRED = (("traj_delta_rad", "Traj Δ [rad]"), ("dur_s", "Dur [s]"))
+PAIRED = (("traj_delta_rad", "Traj Δ [rad]"), ("dur_s", "Dur [s]"), ("cycle_s", "cycle [s]"))
 
 
 def paired(runs: list[dict], configs: list[str]) -> list[dict]:
@@ -404,8 +404,8 @@ def paired(runs: list[dict], configs: list[str]) -> list[dict]:
         keys = [(t, s) for (cc, t, s) in by if cc == c and (ref, t, s) in by]
         row = {"config": c, "reference": ref, "runs": len(keys)}
         for k, _ in PAIRED:
-            a = [by[(c, t, s)][k] for t, s in keys]
-            b = [by[(ref, t, s)][k] for t, s in keys]
+            a = [by[(c, t, s)].get(k, np.nan) for t, s in keys]  # runs journalled before a key
+            b = [by[(ref, t, s)].get(k, np.nan) for t, s in keys]  # existed have NaN
             ma = float(np.mean(a)) if a else float("nan")
             mb = float(np.mean(b)) if b else float("nan")
             row[k] = [mb, ma, (mb - ma) / ma * 100 if a and ma else float("nan")]
