@@ -317,7 +317,8 @@ def aggregate(name: str, runs: list[dict], **extra) -> dict:
     # the plans' length home to home, median over the planned runs that recorded it
     cyc = np.array([r.get("cycle_s", np.nan) for r in runs if r["planned"]], float)
     cyc = cyc[np.isfinite(cyc)]
-    row["cycle_s"] = float(np.median(cyc)) if len(cyc) else float("nan")
+    # math.nan, one object, so that rows without it compare equal
+    row["cycle_s"] = float(np.median(cyc)) if len(cyc) else math.nan
     # the runs some strategy could do: all but those whose task has an end no grasp can take
     graspable = [r for r in runs if r.get("planned") or r.get("failed")
                  or plan_failure_class(r.get("note", "")) != "end not graspable"]  # fmt: skip

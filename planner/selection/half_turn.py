@@ -16,7 +16,7 @@ sets the time of the move from home. Turned, the pick's q6 is -0.18 rad.
 A tuple has two grasps: the holding arm's (pick and handover) and the receiving arm's
 (regrasp and place); a one-arm tuple one (pick and place: the same grasp, turned together).
 `fastest_turns` tries each grasp as it is and turned and keeps the combination with the
-shortest estimated cycle (planner.selection.scene.cycle_estimate; the method's Traj delta,
+shortest estimated cycle (planner.selection.cycle.cycle_estimate; the method's Traj delta,
 PK -> HO + RG -> PL, is the same for all: both ends of each grasp's span turn together).
 A composite's stages are turned each on its own (each is its own grip).
 """
@@ -30,6 +30,7 @@ from itertools import product
 import numpy as np
 
 from planner.handoff import CONFIG_POSES, HOLDING, ChosenTuple, KeyPoses
+from planner.selection.cycle import cycle_estimate
 from twin.gripper import GripperGeometry, gripper_geometry
 
 #: T_grasp_grasp' of the half turn about the approach axis
@@ -129,12 +130,6 @@ def half_turned(t: ChosenTuple, cell, holding: bool, receiving: bool) -> ChosenT
     )
 
 
-def _estimate(cell, t: ChosenTuple) -> float:
-    from planner.selection.scene import cycle_estimate
-
-    return cycle_estimate(cell, t)
-
-
 def fastest_turns(cell, t: ChosenTuple) -> tuple[ChosenTuple, dict]:
     """t with each grasp as it is or half turned, whichever combination has the shortest
     estimated cycle (ties: as it is). Returns (the tuple, a record: the estimates [s] before
@@ -158,11 +153,11 @@ def fastest_turns(cell, t: ChosenTuple) -> tuple[ChosenTuple, dict]:
         else list(product((False, True), repeat=2))
     )
     plain = half_turned(t, cell, False, False)  # the same tuple, turns nearest home
-    before = _estimate(cell, plain)
+    before = cycle_estimate(cell, plain)
     best, best_s, best_flags = t, before, (False, False)
     for flags in options[1:]:
         cand = half_turned(t, cell, *flags)
-        s = _estimate(cell, cand)
+        s = cycle_estimate(cell, cand)
         if s < best_s - 1e-3:
             best, best_s, best_flags = cand, s, flags
     names = {(True, True): ["holding", "receiving"], (True, False): ["holding"],

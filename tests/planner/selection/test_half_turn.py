@@ -9,6 +9,7 @@ import pytest
 
 from planner.api import PlanConfig, Planner
 from planner.kinematics.fk import fk_np
+from planner.selection.cycle import cycle_estimate
 from planner.selection.half_turn import (
     HALF_TURN,
     fastest_turns,
@@ -16,7 +17,6 @@ from planner.selection.half_turn import (
     half_turned,
     mount_commutes,
 )
-from planner.selection.scene import cycle_estimate
 from twin.gripper import gripper_geometry
 
 
