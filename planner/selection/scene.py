@@ -359,21 +359,33 @@ class SceneSelection(GraspProposals, GraspScreen, Pairing, Reasons, OneArm, Plac
             timing["direct_s"] = self.clock() - t_d
             sel.cf += len(found["direct"])
             sel.n += counts["direct_checked"]
+        ends = None
+        if sc.strategy == "auto" and not any(found.values()) and sc.end_candidates:
+            # neither a handover nor one arm: each end checked densely first; an end with no
+            # free grasp for any arm ends every strategy, a placement included (it picks at
+            # the one and places at the other), so none is searched (an out-of-reach target
+            # took 18 s of placement search to say so)
+            t_e = self.clock()
+            ends = self.end_check(cfg, sc, st, want=sc.placement_keep)
+            timing["end_check_s"] = self.clock() - t_e
+        blocked = ends is not None and any(not e["free"] for e in ends.values())
         # a placement where asked for, or (auto) where neither a handover nor one arm can
-        if sc.strategy == "placement" or (sc.strategy == "auto" and not any(found.values())):
+        if sc.strategy == "placement" or (
+            sc.strategy == "auto" and not any(found.values()) and not blocked
+        ):
             t_p = self.clock()
             found["placement"] = self.placement_tuples(cfg, sc, st)
             timing["placement_s"] = self.clock() - t_p
             sel.cf += len(found["placement"])
             sel.n += counts["placement_checked"]
-        ends = None
-        if not any(found.values()) and sc.end_candidates:
-            # nothing feasible: each end checked densely; where the start has free picks the
-            # selection's candidates missed (a grasp family 1 in 500 of them), a placement
-            # from those (set down, then picked up again or handed over)
-            t_e = self.clock()
-            ends = self.end_check(cfg, sc, st, want=sc.placement_keep)
-            timing["end_check_s"] = self.clock() - t_e
+        if not any(found.values()) and sc.end_candidates and not blocked:
+            # nothing feasible: each end checked densely (if not yet); where the start has
+            # free picks the selection's candidates missed (a grasp family 1 in 500 of them),
+            # a placement from those (set down, then picked up again or handed over)
+            if ends is None:
+                t_e = self.clock()
+                ends = self.end_check(cfg, sc, st, want=sc.placement_keep)
+                timing["end_check_s"] = self.clock() - t_e
             picks = ends["pick"]["G"]
             if sc.strategy in ("auto", "placement") and picks and ends["place"]["free"]:
                 t_p = self.clock()
@@ -401,8 +413,13 @@ class SceneSelection(GraspProposals, GraspScreen, Pairing, Reasons, OneArm, Plac
         else:
             sel.reason = "no feasible tuple: " + self.reason(sel, counts, st.arms_for)
             if sc.strategy == "auto":
-                sel.reason += ("; one arm: " + self.direct_reason(counts) + "; placement: "
-                               + self.placement_reason(counts))  # fmt: skip
+                where = [{"pick": "at the pick", "place": "at the place"}[u]
+                         for u, e in (ends or {}).items() if not e["free"]]  # fmt: skip
+                placement = (f"not searched: a dense check of {sc.end_candidates} candidate "
+                             f"grasps finds none free for either arm {' or '.join(where)}, "
+                             "where every strategy must grasp" if blocked
+                             else self.placement_reason(counts))  # fmt: skip
+                sel.reason += f"; one arm: {self.direct_reason(counts)}; placement: {placement}"
         t_end = self.clock()
         timing["rank_s"] = t_end - t_rank
         sel.timings = {"context_s": self.s.context_s, "sample_s": timing["propose_s"],

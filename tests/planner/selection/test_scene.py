@@ -293,6 +293,14 @@ def test_an_unreachable_target_ends_in_time_and_says_what_to_change(tmp_path):
     res = Planner(str(path), selector=sel).run(PlanConfig(attempts=1))
     assert not res.ok and res.exit_code == EXIT_INFEASIBLE == 4
     assert "out of reach" in res.reason and res.selection.mode == SCENE
+    # auto: the dense check of the ends comes before a placement is searched, and no arm
+    # has a free grasp at this target, so none is (every strategy must place there)
+    assert (
+        "placement: not searched: a dense check of 3000 candidate grasps finds none free "
+        "for either arm at the place"
+    ) in res.reason
+    assert "end_check_s" in res.selection.timings
+    assert "placement_s" not in res.selection.timings
 
 
 # --- closed fingers against the fixtures ---------------------------------------------------
