@@ -37,6 +37,7 @@ from planner.handoff import MotionConfig
 from planner.metrics import travel_bound
 from planner.motion.verify import verify_plan
 from planner.selection import SamplerConfig
+from planner.strategies import PROFILES
 from twin.files import machine, write_results
 from twin.sim import Twin
 from twin.task import BUILTIN_TASKS
@@ -73,7 +74,7 @@ def parse_config(spec: str) -> PlanConfig:
             if val not in PROFILES:
                 raise ValueError(f"configuration '{spec}': profile must be one of "
                                  f"{', '.join(PROFILES)}")  # fmt: skip
-            kw["motion"] = PROFILES[val]()
+            kw["motion"] = MotionConfig.for_profile(val) or MotionConfig()
             continue
         if key in SCENE_SETTINGS:
             if mode != "scene":
@@ -116,8 +117,6 @@ PRESETS = {"sim": "scene:strategy=auto,rehearse=3,alternatives=9"}
 #: the scene mode's ranking settings a configuration may name (SceneConfig fields)
 SCENE_SETTINGS = ("w_stability", "stability_margin", "w_conf", "half_turn")
 SCENE_FLAGS = ("half_turn",)  #: of those, the on / off ones (0 or 1)
-#: the motion profiles a configuration may name (`profile=fast`)
-PROFILES = {"default": MotionConfig, "fast": MotionConfig.fast}
 
 
 def run_one(planner: Planner, twin: Twin, config: str, seed: int, pairs: int | None = None) -> dict:

@@ -285,6 +285,14 @@ def wilson(k: int, n: int, z: float = Z95) -> list[float]:
     return [100 * max(0.0, mid - half), 100 * min(1.0, mid + half)]
 
 
+def _median_planned(runs: list[dict], key: str) -> float:
+    """The median of `key` over the planned runs that have a finite one; math.nan (one
+    object, so that rows without it compare equal) when none has."""
+    v = np.array([r.get(key, np.nan) for r in runs if r["planned"]], float)
+    v = v[np.isfinite(v)]
+    return float(np.median(v)) if len(v) else math.nan
+
+
 def aggregate(name: str, runs: list[dict], **extra) -> dict:
     from benchmarks.paper import aggregate as paper_aggregate
 
@@ -292,13 +300,11 @@ def aggregate(name: str, runs: list[dict], **extra) -> dict:
     n = len(runs)
     succ = sum(r["succ_pct"] > 0 for r in runs)
     exe = sum(r["exec_pct"] > 0 for r in runs)
-    ratio = np.array([r.get("traj_bound_ratio", np.nan) for r in runs if r["planned"]], float)
-    ratio = ratio[np.isfinite(ratio)]
     row.update(
         feasible_pct=100.0 * sum(bool(r.get("feasible")) for r in runs) / n if n else np.nan,
         succ_ci95=wilson(succ, n),
         exec_ci95=wilson(exe, n),
-        traj_bound_ratio=float(np.median(ratio)) if len(ratio) else float("nan"),
+        traj_bound_ratio=_median_planned(runs, "traj_bound_ratio"),
         failed=sum(bool(r.get("failed")) for r in runs),
         # planned tuples the physics rehearsal ranked down (configurations with rehearse=N)
         rehearsed_out=int(sum(r.get("rehearsed_out", 0) for r in runs)),
@@ -314,11 +320,7 @@ def aggregate(name: str, runs: list[dict], **extra) -> dict:
         ),  # fmt: skip
         exec_of_succ=float(exe / succ) if succ else float("nan"),
     )
-    # the plans' length home to home, median over the planned runs that recorded it
-    cyc = np.array([r.get("cycle_s", np.nan) for r in runs if r["planned"]], float)
-    cyc = cyc[np.isfinite(cyc)]
-    # math.nan, one object, so that rows without it compare equal
-    row["cycle_s"] = float(np.median(cyc)) if len(cyc) else math.nan
+    row["cycle_s"] = _median_planned(runs, "cycle_s")  # the plans' length home to home
     # the runs some strategy could do: all but those whose task has an end no grasp can take
     graspable = [r for r in runs if r.get("planned") or r.get("failed")
                  or plan_failure_class(r.get("note", "")) != "end not graspable"]  # fmt: skip

@@ -129,6 +129,19 @@ def replace_cell(path: Path, text: str, check, now: datetime | None = None) -> P
     """
     path = Path(path)
     old = path.read_bytes()
+    backup = path.with_name(f"{path.name}.bak-{stamp(now)}")
+    k = 1
+    while backup.exists():
+        k += 1
+        backup = path.with_name(f"{path.name}.bak-{stamp(now)}-{k}")
+    _write_checked(path, text, check, before=lambda: atomic_write(backup, old))
+    return backup
+
+
+def _write_checked(path: Path, text: str, check, before=None) -> None:
+    """Write `text` to a temporary name beside path, load it as a cell config and check(cell)
+    it (CellWriteError when either fails, path untouched), call before() (the backup), then
+    rename it onto path."""
     tmp = path.with_name(f".{path.name}.new{os.getpid()}")
     try:
         tmp.write_text(text)
@@ -137,16 +150,11 @@ def replace_cell(path: Path, text: str, check, now: datetime | None = None) -> P
         except CellConfigError as e:
             raise CellWriteError(f"the updated config would not load: {e}") from None
         check(cell)
-        backup = path.with_name(f"{path.name}.bak-{stamp(now)}")
-        k = 1
-        while backup.exists():
-            k += 1
-            backup = path.with_name(f"{path.name}.bak-{stamp(now)}-{k}")
-        atomic_write(backup, old)
+        if before is not None:
+            before()
         tmp.replace(path)
     finally:
         tmp.unlink(missing_ok=True)
-    return backup
 
 
 def write_base(
@@ -184,17 +192,7 @@ def _write_new(path: Path, text: str, check) -> None:
     path = Path(path)
     if not path.parent.is_dir():
         raise CellWriteError(f"{path.parent}: no such folder")
-    tmp = path.with_name(f".{path.name}.new{os.getpid()}")
-    try:
-        tmp.write_text(text)
-        try:
-            cell = load_cell(tmp)
-        except CellConfigError as e:
-            raise CellWriteError(f"the updated config would not load: {e}") from None
-        check(cell)
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    _write_checked(path, text, check)
 
 
 def write_camera(

@@ -297,6 +297,22 @@ class GripperCommand:
     at_seq: int = 0  #: start when the setpoint with this seq is applied (0: at once)
 
 
+def _json_object(buf: bytes, what: str, max_bytes: int) -> dict:
+    """A JSON message's object: at most max_bytes, a JSON object of this VERSION. Raises
+    ProtocolError (BAD_SIZE, BAD_TYPE, BAD_VERSION) naming `what`."""
+    if len(buf) > max_bytes:
+        raise ProtocolError(Fault.BAD_SIZE, f"{what}: {len(buf)} bytes, at most {max_bytes}")
+    try:
+        d = json.loads(buf)
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        raise ProtocolError(Fault.BAD_TYPE, f"{what}: not JSON") from None
+    if not isinstance(d, dict):
+        raise ProtocolError(Fault.BAD_TYPE, f"{what}: not a JSON object")
+    if d.get("v") != VERSION:
+        raise ProtocolError(Fault.BAD_VERSION, f"{what}: version {d.get('v')!r}")
+    return d
+
+
 def encode_gripper(c: GripperCommand) -> bytes:
     d = {"v": VERSION, "id": c.cmd_id, "cmd": "close" if c.close else "open"}
     d.update(width=c.width, force=c.force, session=c.session, at_seq=c.at_seq)
@@ -305,16 +321,7 @@ def encode_gripper(c: GripperCommand) -> bytes:
 
 def decode_gripper(buf: bytes, stroke: float, max_force: float) -> GripperCommand:
     """Decode and validate a gripper command. Raises ProtocolError (BAD_GRIPPER, ...)."""
-    if len(buf) > 1024:
-        raise ProtocolError(Fault.BAD_SIZE, f"gripper: {len(buf)} bytes, at most 1024")
-    try:
-        d = json.loads(buf)
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
-        raise ProtocolError(Fault.BAD_TYPE, "gripper: not JSON") from None
-    if not isinstance(d, dict):
-        raise ProtocolError(Fault.BAD_TYPE, "gripper: not a JSON object")
-    if d.get("v") != VERSION:
-        raise ProtocolError(Fault.BAD_VERSION, f"gripper: version {d.get('v')!r}")
+    d = _json_object(buf, "gripper", 1024)
     cid, cmd = d.get("id"), d.get("cmd")
     if not isinstance(cid, int) or isinstance(cid, bool) or not 0 < cid < 2**32:
         raise ProtocolError(Fault.BAD_GRIPPER, f"gripper: bad id {cid!r}")
@@ -352,16 +359,7 @@ def encode_hold(session: int, reason: str = "") -> bytes:
 
 def decode_hold(buf: bytes) -> tuple[int, str]:
     """(session, reason) of a hold command. Raises ProtocolError."""
-    if len(buf) > 1024:
-        raise ProtocolError(Fault.BAD_SIZE, f"hold: {len(buf)} bytes, at most 1024")
-    try:
-        d = json.loads(buf)
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
-        raise ProtocolError(Fault.BAD_TYPE, "hold: not JSON") from None
-    if not isinstance(d, dict):
-        raise ProtocolError(Fault.BAD_TYPE, "hold: not a JSON object")
-    if d.get("v") != VERSION:
-        raise ProtocolError(Fault.BAD_VERSION, f"hold: version {d.get('v')!r}")
+    d = _json_object(buf, "hold", 1024)
     sid, reason = d.get("session", 0), d.get("reason", "")
     if not isinstance(sid, int) or isinstance(sid, bool) or not 0 <= sid < 2**32:
         raise ProtocolError(Fault.BAD_TYPE, f"hold: bad session {sid!r}")
@@ -528,18 +526,7 @@ def _finite(x) -> bool:
 
 def decode_camera_info(buf: bytes) -> CameraInfo:
     """Decode and check the fields' types and ranges. Raises ProtocolError."""
-    if len(buf) > CAMERA_INFO_MAX:
-        raise ProtocolError(
-            Fault.BAD_SIZE, f"camera info: {len(buf)} bytes, at most {CAMERA_INFO_MAX}"
-        )
-    try:
-        d = json.loads(buf)
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
-        raise ProtocolError(Fault.BAD_TYPE, "camera info: not JSON") from None
-    if not isinstance(d, dict):
-        raise ProtocolError(Fault.BAD_TYPE, "camera info: not a JSON object")
-    if d.get("v") != VERSION:
-        raise ProtocolError(Fault.BAD_VERSION, f"camera info: version {d.get('v')!r}")
+    d = _json_object(buf, "camera info", CAMERA_INFO_MAX)
     fields = ("camera", "width", "height", *_INFO_NUMBERS, "pos", "quat")
     missing = [k for k in fields if k not in d]
     if missing:

@@ -504,9 +504,9 @@ def estimate_object_pose(
         hulls = static_hulls(scene, data)
         c = fused.mean(0)
         w = np.array([len(clouds[cam.name]) for cam in rig.cameras], float)
-        rays = [(c - cam.T_world_cam[:3, 3]) / np.linalg.norm(c - cam.T_world_cam[:3, 3])
+        to_c = [(c - cam.T_world_cam[:3, 3]) / np.linalg.norm(c - cam.T_world_cam[:3, 3])
                 for cam in rig.cameras]  # fmt: skip
-        view = (w[:, None] * np.array(rays)).sum(0)
+        view = (w[:, None] * np.array(to_c)).sum(0)
         rays = view_rays(fused, rig.cameras, [clouds[cam.name] for cam in rig.cameras])
         T, fit, rmse, fsv = register(
             fused, M, Nm, rig.cameras, depths, seed=seed, hulls=hulls, view_dir=view, rays=rays

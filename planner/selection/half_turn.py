@@ -30,6 +30,7 @@ from itertools import product
 import numpy as np
 
 from planner.handoff import CONFIG_POSES, HOLDING, ChosenTuple, KeyPoses
+from planner.motion.keyconfig import nearest_turn
 from planner.selection.cycle import cycle_estimate
 from twin.gripper import GripperGeometry, gripper_geometry
 
@@ -73,26 +74,14 @@ def applies(cell) -> bool:
     return mount_commutes(cell.T_flange_grasp) and _default_gripper_symmetric()
 
 
-def _turn(q: np.ndarray, q_prev: np.ndarray) -> np.ndarray:
-    """q with the last joint turned by pi, the turn of each joint nearest q_prev in range."""
-    from planner.motion.keyconfig import nearest_turn
-
-    q = np.asarray(q, float).copy()
-    q[5] += np.pi
-    return nearest_turn(q, q_prev)
-
-
 def _chain(t: ChosenTuple, poses: tuple[str, ...], q_home: np.ndarray, turned: bool) -> dict:
-    """The configurations of `poses` that t carries, each at the turn nearest the previous one
-    (from home), with the last joint half turned where `turned`."""
-    from planner.motion.keyconfig import nearest_turn
-
+    """The configurations of `poses` that t carries, the last joint half turned where
+    `turned`, each at the turn of its joints nearest the previous one (from home) in range."""
+    dq = np.array([0.0, 0.0, 0.0, 0.0, 0.0, np.pi if turned else 0.0])
     out, prev = {}, np.asarray(q_home, float)
     for p in poses:
-        if p not in t.q:
-            continue
-        q = _turn(t.q[p], prev) if turned else nearest_turn(t.q[p], prev)
-        out[p], prev = q, q
+        if p in t.q:
+            out[p] = prev = nearest_turn(np.asarray(t.q[p], float) + dq, prev)
     return out
 
 
@@ -160,9 +149,8 @@ def fastest_turns(cell, t: ChosenTuple) -> tuple[ChosenTuple, dict]:
         s = cycle_estimate(cell, cand)
         if s < best_s - 1e-3:
             best, best_s, best_flags = cand, s, flags
-    names = {(True, True): ["holding", "receiving"], (True, False): ["holding"],
-             (False, True): ["receiving"], (False, False): []}  # fmt: skip
-    turned = names[best_flags] if t.strategy != "direct" else (["one arm"] if best_flags[0] else [])
+    names = ("one arm",) if t.strategy == "direct" else ("holding", "receiving")
+    turned = [n for n, flag in zip(names, best_flags, strict=False) if flag]
     return best, {"before_s": before, "after_s": best_s, "turned": turned}
 
 

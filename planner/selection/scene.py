@@ -359,15 +359,20 @@ class SceneSelection(GraspProposals, GraspScreen, Pairing, Reasons, OneArm, Plac
             timing["direct_s"] = self.clock() - t_d
             sel.cf += len(found["direct"])
             sel.n += counts["direct_checked"]
+
+        def dense_ends() -> dict:
+            t_e = self.clock()
+            out = self.end_check(cfg, sc, st, want=sc.placement_keep)
+            timing["end_check_s"] = self.clock() - t_e
+            return out
+
         ends = None
         if sc.strategy == "auto" and not any(found.values()) and sc.end_candidates:
             # neither a handover nor one arm: each end checked densely first; an end with no
             # free grasp for any arm ends every strategy, a placement included (it picks at
             # the one and places at the other), so none is searched (an out-of-reach target
             # took 18 s of placement search to say so)
-            t_e = self.clock()
-            ends = self.end_check(cfg, sc, st, want=sc.placement_keep)
-            timing["end_check_s"] = self.clock() - t_e
+            ends = dense_ends()
         blocked = ends is not None and any(not e["free"] for e in ends.values())
         # a placement where asked for, or (auto) where neither a handover nor one arm can
         if sc.strategy == "placement" or (
@@ -382,10 +387,7 @@ class SceneSelection(GraspProposals, GraspScreen, Pairing, Reasons, OneArm, Plac
             # nothing feasible: each end checked densely (if not yet); where the start has
             # free picks the selection's candidates missed (a grasp family 1 in 500 of them),
             # a placement from those (set down, then picked up again or handed over)
-            if ends is None:
-                t_e = self.clock()
-                ends = self.end_check(cfg, sc, st, want=sc.placement_keep)
-                timing["end_check_s"] = self.clock() - t_e
+            ends = dense_ends() if ends is None else ends
             picks = ends["pick"]["G"]
             if sc.strategy in ("auto", "placement") and picks and ends["place"]["free"]:
                 t_p = self.clock()
