@@ -7,9 +7,8 @@ import numpy as np
 from executor.run import Result
 from planner.plan import Plan
 from twin.poses import pose_to_T
+from twin.task import ANGLE_TOL_DEG, POS_TOL_M  # noqa: F401  (Exec %: within 2 cm, 15 deg)
 
-POS_TOL_M = 0.02  #: Exec %: the object ends within 2 cm ...
-ANGLE_TOL_DEG = 15.0  #: ... and 15 deg of the target
 #: plan metric keys (docs/metrics.md section 1) a plan may carry (printed when present)
 PLAN_METRICS = (
     "traj_delta_rad",

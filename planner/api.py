@@ -460,13 +460,17 @@ def plan(task, cfg: PlanConfig | None = None, log: Log | None = None,
     Planner.run; cfg.perception "cameras": from the object's pose as the cameras see it).
     Raises TaskError or CellConfigError (one line) for bad input; planning failures are in
     the result."""
+    from twin.suite.checks import target_rest_problem
+    from twin.task import Task, TaskError, load_task
+
     cfg = cfg or PlanConfig()
     log = log or _quiet
     est = None
+    truth = task if isinstance(task, Task) else load_task(task)
+    problem = target_rest_problem(truth)  # 0.1 s of physics: a target no release can meet
+    if problem:
+        raise TaskError(truth.path, problem)
     if cfg.perception == "cameras" or cfg.depth_files is not None:
-        from twin.task import load_task
-
-        truth = load_task(task)
         task, est = perceived_task(truth, seed=cfg.seed, depth_files=cfg.depth_files)
         sc = perception_scores(truth, est)
         log(f"[perceive] object from the cameras: fitness {sc['fitness']:.2f}, rmse "

@@ -24,11 +24,8 @@ from dm_env import specs
 from twin.cell import ARMS, UR12E_Q_MAX, UR12E_Q_MIN
 from twin.poses import rot_angle
 from twin.sim import Twin
+from twin.task import ANGLE_TOL_DEG, POS_TOL_M  # the task's tolerances (Exec %, the episode)
 
-#: the executor's success tolerance (executor/metrics.py has the same numbers; the twin
-#: imports nothing of the executor, so they are stated here again)
-POS_TOL_M = 0.02  #: [m]
-ANGLE_TOL_DEG = 15.0  #: [deg]
 CONTROL_PERIOD_S = 0.002  #: [s] the twin's control period (one physics step, 500 Hz)
 GRIPPER_CLOSE = 0.5  #: a gripper command at or above this closes the gripper, below opens it
 

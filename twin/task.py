@@ -20,6 +20,9 @@ from link.resources import SUITE_DIR, TASK_DIR
 from twin.poses import pose_to_T
 
 BUILTIN_TASKS = ("cup", "t_brick", "bridge_brick")
+#: a task is met when the object ends within these of its target (docs/metrics.md, Exec %)
+POS_TOL_M = 0.02  #: [m]
+ANGLE_TOL_DEG = 15.0  #: [deg]
 #: elements that make something in the scene move or deform: never allowed in a task file
 _DEFORMABLE = ("composite", "flexcomp", "flex")
 

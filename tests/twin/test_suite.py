@@ -148,6 +148,51 @@ def test_rest_check_catches_a_floating_object(tmp_path):
     assert not r.ok and r.moved_m > 5 * REST_TOL_M
 
 
+def _floating_target(tmp_path, dz: float) -> Path:
+    """The cup task with its target raised by dz [m] (the object would rest dz lower)."""
+    text = (ROOT / "mjcf" / "tasks" / "cup.xml").read_text()
+    pos = text.split('<body name="target" mocap="true" pos="')[1].split('"')[0]
+    x, y, z = (float(v) for v in pos.split())
+    p = tmp_path / f"cup_target_up_{round(dz * 1000)}mm.xml"
+    p.write_text(text.replace(f'pos="{pos}"', f'pos="{x} {y} {z + dz}"'))
+    return p
+
+
+def test_target_rest_check_refuses_a_target_in_the_air_and_keeps_the_suite(tmp_path):
+    from twin.suite.checks import target_rest_problem
+
+    assert target_rest_problem(load_task("cup")) == ""
+    assert target_rest_problem(load_task(PATHS[TIERS.index("hard") * PER_TIER + 5])) == ""
+    # 10 mm above the table: it drops within the task's 20 mm, so the task stands
+    assert target_rest_problem(load_task(_floating_target(tmp_path, 0.010))) == ""
+    problem = target_rest_problem(load_task(_floating_target(tmp_path, 0.040)))
+    assert problem.startswith("the target pose is not a resting pose: the object set down there")
+    moved_mm = float(problem.split(" moves ")[1].split(" mm")[0])
+    assert 37 <= moved_mm <= 43, problem  # the 40 mm it was raised, give or take the contact
+
+
+def test_plan_and_check_cli_refuse_a_target_in_the_air_in_one_line(tmp_path):
+    from planner.api import plan
+    from twin.task import TaskError
+
+    bad = _floating_target(tmp_path, 0.040)
+    with pytest.raises(TaskError, match="not a resting pose"):
+        plan(bad)  # before any selection
+    ok = ROOT / "mjcf" / "tasks" / "cup.xml"
+    r = subprocess.run(
+        [sys.executable, "-m", "twin.suite", "check", str(bad), str(ok)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 1, r.stderr
+    bad_lines = [ln for ln in r.stdout.splitlines() if ln.startswith(str(bad))]
+    assert any("not a resting pose" in ln for ln in bad_lines), r.stdout
+    assert not any(ln.startswith(str(ok)) for ln in r.stdout.splitlines()), r.stdout
+    assert "1/2 tasks pass" in r.stdout and "Traceback" not in r.stderr
+
+
 def test_check_cli_bad_folder_one_line_exit_2(tmp_path):
     r = subprocess.run(
         [sys.executable, "-m", "twin.suite", "check", str(tmp_path / "none"), "--no-settle"],
@@ -158,4 +203,5 @@ def test_check_cli_bad_folder_one_line_exit_2(tmp_path):
     )
     assert r.returncode == 2
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and "file not found" in lines[0] and "Traceback" not in r.stderr
+    assert len(lines) == 1 and "no such task file or folder" in lines[0]
+    assert "Traceback" not in r.stderr

@@ -1,9 +1,10 @@
-"""python -m twin.suite generate [--seed S] [--out DIR] | check [DIR] | sheet [DIR] [-o PNG]
+"""python -m twin.suite generate [--seed S] [--out DIR] | check [PATH ...] | sheet [DIR] [-o PNG]
 | random --seed S --n N --out DIR [--no-sheet] [--reuse]
 
 generate: the 60 task files (20 easy, 20 medium, 20 hard) under DIR (mjcf/tasks/suite);
-check: every task loads, compiles in the twin, needs >= 90 deg and rests (exit 1 if not;
-DIR a random set: the tasks its index.json lists);
+check [PATH ...]: every task (files, suite folders, random sets: the tasks their index.json
+lists) loads, compiles in the twin, needs >= 90 deg, rests, and has a target the object
+rests at (exit 1 if not);
 sheet: a labelled contact sheet of all tasks (docs/suite.png; of a random set: its tasks);
 random: N tasks drawn from families with continuous parameters (twin/suite/randomset.py),
 DIR/index.json and DIR/sheet.png.
@@ -15,7 +16,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from link.resources import work_dir
+from link.resources import SUITE_DIR, work_dir
 from twin.suite.generate import GenerationError
 from twin.suite.randomset import RandomSetError
 from twin.task import TaskError
@@ -47,7 +48,14 @@ def _check(args) -> int:
     from twin.suite.checks import check_task
 
     bad = 0
-    paths = _paths(args.dir)
+    paths = []
+    for arg in args.paths or [SUITE_DIR]:
+        if arg.is_dir():
+            paths += _paths(arg)
+        elif arg.is_file():
+            paths.append(arg)
+        else:
+            raise TaskError(arg, "no such task file or folder")
     for p in paths:
         problems = check_task(p, settle=not args.no_settle)
         for pr in problems:
@@ -73,8 +81,6 @@ def _sheet(args) -> int:
 
 
 def main(argv=None) -> int:
-    from twin.suite.generate import SUITE_DIR
-
     p = argparse.ArgumentParser(prog="python -m twin.suite", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True)
     g = sub.add_parser("generate", help="write the 60 task files")
@@ -82,7 +88,7 @@ def main(argv=None) -> int:
     g.add_argument("--out", type=Path, default=SUITE_DIR)
     g.set_defaults(fn=_generate)
     c = sub.add_parser("check", help="load, compile and settle every task in the twin")
-    c.add_argument("dir", nargs="?", type=Path, default=SUITE_DIR)
+    c.add_argument("paths", nargs="*", type=Path, help="task files or folders (default: the suite)")
     c.add_argument("--no-settle", action="store_true", help="skip the physics rest check")
     c.set_defaults(fn=_check)
     r = sub.add_parser("random", help="draw a random task set (docs/suite.md)")

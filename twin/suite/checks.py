@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.task import Task, load_task
+from twin.task import ANGLE_TOL_DEG, POS_TOL_M, Task, load_task
 
 REST_S = 0.5  #: [s] physics settle in the twin
 REST_TOL_M = 0.003  #: [m] object displacement allowed while settling
@@ -26,11 +26,16 @@ class RestResult:
         return self.moved_m <= REST_TOL_M and self.turned_deg <= REST_TOL_DEG
 
 
-def rest_check(task: Task | str | Path, seconds: float = REST_S) -> RestResult:
-    """Run the twin (arms holding home) for `seconds` and measure how far the object moved."""
+def rest_check(
+    task: Task | str | Path, seconds: float = REST_S, at_target: bool = False
+) -> RestResult:
+    """Run the twin (arms holding home) for `seconds` and measure how far the object moved
+    (at_target: from the task's target pose instead of its initial one)."""
     from twin.sim import Twin
 
     twin = Twin(task)
+    if at_target:
+        twin.set_object_pose(twin.scene.task.T_world_object_target)
     T0 = twin.object_pose()
     twin.step(int(round(seconds / twin.dt)))
     T1 = twin.object_pose()
@@ -59,4 +64,23 @@ def check_task(path: str | Path, settle: bool = True) -> list[str]:
                 f"object does not rest: moved {r.moved_m * 1000:.1f} mm, "
                 f"turned {r.turned_deg:.1f} deg in {REST_S} s"
             )
+        problem = target_rest_problem(task)
+        if problem:
+            problems.append(problem)
     return problems
+
+
+def target_rest_problem(task: Task) -> str:
+    """'' when the object set down at the task's target pose stays within the task's
+    tolerances of it (POS_TOL_M, ANGLE_TOL_DEG) over REST_S of physics, else one line
+    saying how far it falls or turns: a target in the air, tilted off its faces or inside a
+    fixture is one that no release can meet."""
+    r = rest_check(task, at_target=True)
+    if r.moved_m <= POS_TOL_M and r.turned_deg <= ANGLE_TOL_DEG:
+        return ""
+    return (
+        f"the target pose is not a resting pose: the object set down there moves "
+        f"{r.moved_m * 1000:.0f} mm and turns {r.turned_deg:.0f} deg in {REST_S} s "
+        f"(the task allows {POS_TOL_M * 1000:.0f} mm and {ANGLE_TOL_DEG:.0f} deg; a target "
+        f"must rest on a surface)"
+    )
