@@ -55,7 +55,7 @@ def check_task(path: str | Path, settle: bool = True) -> list[str]:
     build_scene(task)  # compiles cell + task
     if task.reorientation_deg < MIN_REORIENT_DEG:
         problems.append(f"reorientation {task.reorientation_deg:.1f} deg < {MIN_REORIENT_DEG}")
-    if task.difficulty not in ("easy", "medium", "hard"):
+    if task.difficulty not in ("easy", "medium", "hard", "unspecified"):  # a tier if it has one
         problems.append(f"difficulty '{task.difficulty}' is not easy|medium|hard")
     if settle:
         r = rest_check(task)
