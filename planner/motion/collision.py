@@ -35,6 +35,17 @@ class Contact:
     dist: float  #: [m] negative = penetration
 
 
+def geom_label(m: mujoco.MjModel, g: int) -> str:
+    """A geom's name, or for an unnamed one (a task file need not name its geoms) its body's
+    name and its index within that body: 'tray geom 3'."""
+    name = m.geom(int(g)).name
+    if name:
+        return name
+    b = int(m.geom_bodyid[g])
+    body = m.body(b).name or f"body {b}"
+    return f"{body} geom {int(g) - int(m.body_geomadr[b])}"
+
+
 class CellChecker:
     """Owns an MjData of the scene model; not thread-safe (one per thread)."""
 
@@ -290,7 +301,7 @@ class CellChecker:
             g = np.vstack([[[self._table["geom"], through[0]]], g]).astype(int)
             dist, kind = np.r_[through[1], dist], np.r_[1, kind].astype(int)
         return [
-            Contact(names[k], self.m.geom(a).name, self.m.geom(b).name, float(x))
+            Contact(names[k], geom_label(self.m, a), geom_label(self.m, b), float(x))
             for (a, b), x, k in zip(g, dist, kind, strict=True)
         ]
 

@@ -18,6 +18,8 @@ import mujoco
 import numpy as np
 import torch
 
+from planner.motion.collision import geom_label
+
 _G = mujoco.mjtGeom
 PRIMITIVES = (_G.mjGEOM_BOX, _G.mjGEOM_CYLINDER, _G.mjGEOM_SPHERE, _G.mjGEOM_CAPSULE,
               _G.mjGEOM_PLANE)  # fmt: skip
@@ -62,7 +64,7 @@ class PrimitiveSDF:
                 self.covered = False
                 continue
             groups.setdefault(t, []).append(int(g))
-            self.names.append(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(g)) or str(g))
+            self.names.append(geom_label(m, int(g)))
         self.groups: dict[int, _Group] = {}
         for t, gs in groups.items():
             self.groups[t] = _Group(

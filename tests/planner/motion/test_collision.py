@@ -117,3 +117,35 @@ def test_a_link_through_the_table_slab_collides(checker):
         assert not checker.collides()
     finally:
         checker._table = table
+
+
+def test_unnamed_geoms_are_named_by_their_body_in_contacts(tmp_path):
+    """A task file need not name its geoms: a collision reason names the body and the geom's
+    index in it, never an empty string."""
+    import mujoco
+
+    from planner.motion.collision import geom_label
+
+    p = tmp_path / "tray.xml"
+    p.write_text(
+        '<mujoco><worldbody><body name="tray" pos="0.1 0.5 0">'
+        '<geom type="box" pos="0 0 0.005" size="0.1 0.1 0.005"/>'
+        '<geom type="box" pos="0.1 0 0.03" size="0.005 0.1 0.03"/></body>'
+        '<body name="object" pos="0.1 0.5 0.05"><freejoint/>'
+        '<geom name="can" type="cylinder" size="0.03 0.04"/></body>'
+        '<body name="target" mocap="true" pos="-0.2 0.5 0.03" quat="0.7071068 0.7071068 0 0"/>'
+        "</worldbody></mujoco>"
+    )
+    m = build_scene(p).model
+    wall = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "tray")
+    g = int(m.body_geomadr[wall]) + 1
+    assert m.geom(g).name == "" and geom_label(m, g) == "tray geom 1"
+    assert geom_label(m, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "can")) == "can"
+    ch = CellChecker(build_scene(p))
+    q = _home(ch)
+    ch.set_state(q)
+    T = np.eye(4)
+    T[:3, 3] = (0.1, 0.5, 0.04)  # the held can pushed into the tray's floor
+    found = ch.check(q, held=Held("left", np.linalg.inv(ch.grasp_pose("left")) @ T))
+    labels = {c.geom1 for c in found} | {c.geom2 for c in found}
+    assert "tray geom 0" in labels and "" not in labels, found
