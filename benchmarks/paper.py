@@ -59,14 +59,20 @@ def parse_config(spec: str) -> PlanConfig:
     runs; "sim:w_stability=1" adds to it; "sim:perception=cameras" plans from the object's
     pose as the cell's depth cameras see it; "sim:profile=fast" with the fast motion profile,
     MotionConfig.fast(); "sim:half_turn=0" without the gripper's half turns,
-    planner.selection.half_turn)."""
+    planner.selection.half_turn; "sim:profile=fast,stagger=0" the fast profile without its
+    staggered moves, MOTION_FLAGS)."""
     name, _, more = spec.partition(":")
     if name in PRESETS:  # a named configuration, with further overrides after it
         spec = PRESETS[name] + ("," + more if more else "")
     mode, _, rest = spec.partition(":")
-    kw, scene_kw = {}, {}
+    kw, scene_kw, motion_kw = {}, {}, {}
     for item in filter(None, rest.split(",")):
         key, _, val = item.partition("=")
+        if key in MOTION_FLAGS:  # a motion setting on top of the profile (0 or 1)
+            if val not in ("0", "1"):
+                raise ValueError(f"configuration '{spec}': {key} must be 0 or 1")
+            motion_kw[key] = val == "1"
+            continue
         if key in ("ik", "strategy", "perception"):
             kw[key] = val
             continue
@@ -89,7 +95,7 @@ def parse_config(spec: str) -> PlanConfig:
         if key not in ("k", "mcmc", "pairs", "rehearse", "alternatives"):
             raise ValueError(
                 f"configuration '{spec}': unknown setting '{key}' (k, mcmc, pairs, ik, strategy, "
-                f"perception, rehearse, alternatives, {', '.join(SCENE_SETTINGS)})"
+                f"perception, rehearse, alternatives, {', '.join(SCENE_SETTINGS + MOTION_FLAGS)})"
             )
         try:
             kw[key] = int(val)
@@ -99,6 +105,8 @@ def parse_config(spec: str) -> PlanConfig:
     # a configuration names its profile: the sweep's Planner is shared by the configurations
     # of a task, and keeps the motion configuration it was last given
     kw.setdefault("motion", MotionConfig())
+    if motion_kw:
+        kw["motion"] = replace(kw["motion"], **motion_kw)
     if mode == "scene":  # a row named `scene` hands over, as the committed rows did
         kw.setdefault("strategy", "handover")
     kw.setdefault("alternatives", 0)
@@ -117,6 +125,8 @@ PRESETS = {"sim": "scene:strategy=auto,rehearse=3,alternatives=9"}
 #: the scene mode's ranking settings a configuration may name (SceneConfig fields)
 SCENE_SETTINGS = ("w_stability", "stability_margin", "w_conf", "half_turn")
 SCENE_FLAGS = ("half_turn",)  #: of those, the on / off ones (0 or 1)
+#: the motion settings a configuration may switch on or off (MotionConfig fields)
+MOTION_FLAGS = ("stagger",)
 
 
 def run_one(planner: Planner, twin: Twin, config: str, seed: int, pairs: int | None = None) -> dict:

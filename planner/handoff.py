@@ -246,6 +246,12 @@ class MotionConfig:
     #: acceleration against the pads' friction, planner.grip.held_load; 1: at the edge of
     #: slipping) exceeds this at a 2 ms sample; None: off (the default: its plans unchanged)
     held_use_max: float | None = None
+    #: staggered moves (planner.motion.segments.Segments.parallel): two arms' moves that
+    #: collide when they start together and were to run one after the other (the released
+    #: arm going home while the other goes to the place, say) start the second one part way
+    #: into the first instead (STAGGER_SHARES of its duration, the earliest whose every 2 ms
+    #: sample of both arms together is free); off by default (its plans unchanged)
+    stagger: bool = False
     #: the name of this motion configuration ("default", or a preset's: "fast"); a label
     #: only, recorded in the plan's segments (what a configuration does is in its fields)
     profile: str = "default"
@@ -268,16 +274,18 @@ class MotionConfig:
         twin tracks any jerk from 25 to 800 rad/s^3 within 1.4 mrad, so it sets no bound), the
         tool at 0.5 m/s on approaches, lifts and retreats (twice URScript's movel default of
         0.25 m/s, a programming default, not a robot limit: each such segment still ends at
-        rest at its grip or release, and keeps its line), blended sequences (`blend`), and
-        the held-object limit (`held_use_max` FAST_HELD_USE: a held object's load stays
-        within half of what the grip holds). The velocity limits stay the cell's (the
-        published joint speeds less 5 %). Fields given in `over` replace the preset's."""
+        rest at its grip or release, and keeps its line), blended sequences (`blend`),
+        staggered moves (`stagger`), and the held-object limit (`held_use_max`
+        FAST_HELD_USE: a held object's load stays within half of what the grip holds). The
+        velocity limits stay the cell's (the published joint speeds less 5 %). Fields given
+        in `over` replace the preset's."""
         kw = dict(
             accel_limits=np.full(6, FAST_ACCEL),
             jerk_limits=np.full(6, FAST_JERK),
             cartesian_speed=FAST_CARTESIAN_SPEED,
             blend=True,
             held_use_max=FAST_HELD_USE,
+            stagger=True,
             profile="fast",
         )
         return cls(**(kw | over))

@@ -40,6 +40,25 @@ class MotionError(RuntimeError):
     """Motion generation failed; str() names the segment and the reason."""
 
 
+#: where into the first of two moves in turn the second may start (MotionConfig.stagger),
+#: earliest first: shares of the first move's duration
+STAGGER_SHARES = (0.25, 0.5, 0.75)
+
+
+def delayed(tr: Trajectory, k: int) -> Trajectory:
+    """tr after k 2 ms samples at rest at its start (it starts at rest: the joined
+    trajectory is as smooth as tr)."""
+    if k <= 0:
+        return tr
+    z = np.zeros((k, tr.q.shape[1]))
+    return Trajectory(
+        np.concatenate([np.arange(k) * SAMPLE_DT, k * SAMPLE_DT + tr.t]),
+        np.vstack([np.repeat(tr.q[:1], k, 0), tr.q]),
+        np.vstack([z, tr.qd]),
+        np.vstack([z, tr.qdd]),
+    )
+
+
 def coarse_first(n: int, stride: int = 8) -> np.ndarray:
     """0..n-1 with every stride-th index first: a blocked path is usually found early."""
     coarse = np.arange(0, n, stride)
@@ -458,14 +477,19 @@ class Segments:
                 self._add_motion("move", name, {a1: s1, a2: s2})
                 return
         # one after the other, both straight: either order (each checked with the other arm
-        # where it is during that move)
+        # where it is during that move); with cfg.stagger both orders, the second move
+        # started part way into the first where that is free (the shortest such phase)
+        turns = []
         for x, y in ((first, second), (second, first)):
             both = self._straight_in_turn(x, y)
             if both is not None:
                 self._mark_straight(x, y)
-                self._add_motion("move", x[2], {x[0]: both[0]})
-                self._add_motion("move", y[2], {y[0]: both[1]})
-                return
+                turns.append(((x[0], both[0], x[2]), (y[0], both[1], y[2])))
+                if not self.cfg.stagger:
+                    break
+        if turns:
+            self._in_turn(turns, name)
+            return
         with self.arms_at():
             tr1 = g1 if isinstance(g1, Trajectory) else self.move(a1, g1, n1)
             self.q[a1] = tr1.q[-1].copy()
@@ -473,8 +497,35 @@ class Segments:
         if self.cfg.parallel and self._together_free(a1, tr1, a2, tr2):
             self._add_motion("move", name, {a1: tr1, a2: tr2})
         else:
-            self._add_motion("move", n1, {a1: tr1})
-            self._add_motion("move", n2, {a2: tr2})
+            self._in_turn([((a1, tr1, n1), (a2, tr2, n2))], name)
+
+    def _in_turn(self, turns: list, name: str) -> None:
+        """Two moves one after the other, each free with the other arm where it is then:
+        turns, [((arm, trajectory, name) first, (...) second)] in either order. With
+        cfg.stagger (and cfg.parallel) the shortest phase in which the second starts
+        STAGGER_SHARES of the way into the first and every 2 ms sample of the two together
+        is free; else the first entry as two phases."""
+        best = None
+        if self.cfg.stagger and self.cfg.parallel:
+            for (a1, tr1, n1), (a2, tr2, n2) in turns:
+                for share in STAGGER_SHARES:
+                    k = int(round(share * (len(tr1.t) - 1)))
+                    T = max(tr1.duration, k * SAMPLE_DT + tr2.duration)
+                    if best is not None and T >= best[0]:
+                        break  # later shares only lengthen it
+                    late = delayed(tr2, k)
+                    if self._together_free(a1, tr1, a2, late):
+                        note = (f"{n2} starts {k * SAMPLE_DT:.2f} s into {n1} "
+                                f"({tr1.duration + tr2.duration:.2f} -> {T:.2f} s)")  # fmt: skip
+                        best = (T, {a1: tr1, a2: late}, note)
+                        break
+        if best is not None:
+            self.planners[f"stagger: {name}"] = best[2]
+            self._add_motion("move", name, best[1])
+            return
+        (a1, tr1, n1), (a2, tr2, n2) = turns[0]
+        self._add_motion("move", n1, {a1: tr1})
+        self._add_motion("move", n2, {a2: tr2})
 
     def _mark_straight(self, *moves) -> None:
         for _, g, n in moves:

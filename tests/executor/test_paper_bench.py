@@ -84,3 +84,9 @@ def test_the_named_configurations_mean_what_the_command_lines_run():
         parse_config("full:w_stability=1")
     with pytest.raises(ValueError, match="unknown setting 'speed'"):
         parse_config("sim:speed=2")
+    # a motion flag on top of the profile
+    fast, plain = parse_config("sim:profile=fast"), parse_config("sim:profile=fast,stagger=0")
+    assert fast.motion.stagger and not plain.motion.stagger and plain.motion.blend
+    assert not parse_config("sim").motion.stagger
+    with pytest.raises(ValueError, match="stagger must be 0 or 1"):
+        parse_config("sim:stagger=2")
