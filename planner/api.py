@@ -460,14 +460,14 @@ def plan(task, cfg: PlanConfig | None = None, log: Log | None = None,
     Planner.run; cfg.perception "cameras": from the object's pose as the cameras see it).
     Raises TaskError or CellConfigError (one line) for bad input; planning failures are in
     the result."""
-    from twin.suite.checks import target_rest_problem
+    from twin.suite.checks import pose_problem
     from twin.task import Task, TaskError, load_task
 
     cfg = cfg or PlanConfig()
     log = log or _quiet
     est = None
     truth = task if isinstance(task, Task) else load_task(task)
-    problem = target_rest_problem(truth)  # 0.1 s of physics: a target no release can meet
+    problem = pose_problem(truth)  # 0.1 s of physics: a pose inside a fixture, a target in the air
     if problem:
         raise TaskError(truth.path, problem)
     if cfg.perception == "cameras" or cfg.depth_files is not None:

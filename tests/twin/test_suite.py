@@ -153,7 +153,7 @@ def _floating_target(tmp_path, dz: float) -> Path:
     text = (ROOT / "mjcf" / "tasks" / "cup.xml").read_text()
     pos = text.split('<body name="target" mocap="true" pos="')[1].split('"')[0]
     x, y, z = (float(v) for v in pos.split())
-    p = tmp_path / f"cup_target_up_{round(dz * 1000)}mm.xml"
+    p = tmp_path / f"cup_target_{round(dz * 1000):+d}mm.xml"
     p.write_text(text.replace(f'pos="{pos}"', f'pos="{x} {y} {z + dz}"'))
     return p
 
@@ -169,6 +169,15 @@ def test_target_rest_check_refuses_a_target_in_the_air_and_keeps_the_suite(tmp_p
     assert problem.startswith("the target pose is not a resting pose: the object set down there")
     moved_mm = float(problem.split(" moves ")[1].split(" mm")[0])
     assert 37 <= moved_mm <= 43, problem  # the 40 mm it was raised, give or take the contact
+
+
+def test_a_pose_inside_the_table_is_refused_with_its_depth(tmp_path):
+    from twin.suite.checks import pose_problem
+
+    assert pose_problem(load_task("cup")) == ""
+    sunk = load_task(_floating_target(tmp_path, -0.020))  # the target 20 mm into the table
+    problem = pose_problem(sunk)
+    assert problem.startswith("the target pose puts the object 20 mm into 'table'"), problem
 
 
 def test_plan_and_check_cli_refuse_a_target_in_the_air_in_one_line(tmp_path):

@@ -64,10 +64,51 @@ def check_task(path: str | Path, settle: bool = True) -> list[str]:
                 f"object does not rest: moved {r.moved_m * 1000:.1f} mm, "
                 f"turned {r.turned_deg:.1f} deg in {REST_S} s"
             )
-        problem = target_rest_problem(task)
+        problem = pose_problem(task)
         if problem:
             problems.append(problem)
     return problems
+
+
+#: [m] the deepest the object may start in a fixture or the table (contact margins, a
+#: rounded pose); deeper is a pose no real object can be in
+PENETRATION_TOL_M = 0.005
+
+
+def penetration(task: Task, at_target: bool) -> tuple[float, str]:
+    """(depth [m], what) of the deepest overlap of the object, at its initial or target
+    pose, with anything else in the cell (0 and "" when none): from the twin's contacts."""
+    from twin.sim import Twin
+
+    twin = Twin(task)
+    if at_target:
+        twin.set_object_pose(twin.scene.task.T_world_object_target)
+    m, d = twin.model, twin.data
+    obj = set(int(g) for g in twin.scene.object_geoms)
+    depth, what = 0.0, ""
+    for c in d.contact[: d.ncon]:
+        g1, g2 = int(c.geom1), int(c.geom2)
+        if (g1 in obj) == (g2 in obj) or -float(c.dist) <= depth:
+            continue
+        other = g2 if g1 in obj else g1
+        b = int(m.geom_bodyid[other])
+        depth, what = -float(c.dist), m.geom(other).name or m.body(b).name or f"geom {other}"
+    return depth, what
+
+
+def pose_problem(task: Task) -> str:
+    """'' when both of the task's poses are ones the object can be in and its target is one
+    it rests at, else the first problem in one line: the object inside a fixture or the
+    table at either pose (deeper than PENETRATION_TOL_M), then target_rest_problem."""
+    for at_target, label in ((False, "initial"), (True, "target")):
+        depth, what = penetration(task, at_target)
+        if depth > PENETRATION_TOL_M:
+            return (
+                f"the {label} pose puts the object {depth * 1000:.0f} mm into '{what}' "
+                f"(it must rest on a surface, not inside it; {PENETRATION_TOL_M * 1000:.0f} mm "
+                f"allowed)"
+            )
+    return target_rest_problem(task)
 
 
 def target_rest_problem(task: Task) -> str:
