@@ -7,7 +7,9 @@ candidates, kept when they pass the grasp labels of planner.grasp.labels) are tr
 each arm in turn, keeping the grasp fixed relative to the object
 (g_PL = T_target T_init^-1 g_PK): the arm must have an analytic IK branch
 (planner.kinematics.AnalyticIK) that is collision free in the whole cell
-(planner.motion.collision.CellChecker, the other arm at home) at the pick, at the pre-pick
+(planner.motion.collision.CellChecker, the other arm at home) at the pick (open to the
+pre-grasp width, and closed on the object: pads that close into a support's edge or a bin
+wall are caught there), at the pre-pick
 (backed off along the approach by the motion generator's pre-grasp offset), at the place
 holding the object and at the pre-place. The joint cost of a feasible grasp is the smallest
 wrapped L1 joint distance between a free pick branch and a free place branch: a lower bound
@@ -51,6 +53,10 @@ class DirectConfig:
     costly_l1_rad: float = COSTLY_L1_RAD
     pregrasp_offset: float = MotionConfig.pregrasp_offset  #: [m]
     clearance: float = MotionConfig.pregrasp_clearance  #: [m] opening beyond the held width
+    #: the pick also checked with the fingers closed on the object (False: open only, as
+    #: results/suite before 2026-12-22 was made: it counted grasps whose pads close into the
+    #: support as free)
+    check_closed: bool = True
 
 
 @dataclass
@@ -128,6 +134,7 @@ def check_direct(task: Task | str | Path, cfg: DirectConfig | None = None) -> Di
             pre_w = min(stroke, w + cfg.clearance)
             ctx_pk = {"width": {arm: pre_w, other: stroke}, "T_world_object": T0}
             ctx_pl = {"width": {arm: w, other: stroke}, "held": Held(arm, G_inv)}
+            ctx_closed = ctx_pl  # the fingers closed on the object where it rests
             free = {}
             for key, pre, ctx, stage in (
                 ("pk", "pre_pk", ctx_pk, "pick"),
@@ -138,6 +145,10 @@ def check_direct(task: Task | str | Path, cfg: DirectConfig | None = None) -> Di
                     lost[f"{stage}_ik"] += 1
                     continue
                 f = checker.free_branches(arm, s.q[i], s.ok[i], home, **ctx)
+                # and with the fingers closed (pads that close into a support's edge or a bin
+                # wall: free open, not closed)
+                if key == "pk" and cfg.check_closed:
+                    f &= checker.free_branches(arm, s.q[i], s.ok[i], home, **ctx_closed)
                 if (
                     not f.any()
                     or not checker.free_branches(arm, sp.q[i], sp.ok[i], home, **ctx).any()
@@ -210,7 +221,8 @@ def markdown(payload: dict) -> str:
         "",
         "Can one arm pick the object with a grasp g and place it at the target with the same "
         "grasp, with collision-free analytic IK (whole cell, the other arm at home) at the "
-        f"pick, the pre-pick ({payload['config']['pregrasp_offset']} m back along the "
+        "pick (open to the pre-grasp width and closed on the object), the pre-pick "
+        f"({payload['config']['pregrasp_offset']} m back along the "
         "approach), the place and the pre-place? Grasps: "
         f"{payload['config']['n_candidates']} antipodal candidates per task, kept when they "
         "pass the geometric grasp labels; both arms tried. Cost: the smallest wrapped L1 joint "

@@ -109,3 +109,20 @@ def test_markdown_has_a_row_per_task(tmp_path):
     }
     md = markdown(payload)
     assert "| free | " in md and "direct" in md
+
+
+# the box's post topped by a plate 2 mm wider than the box on each side: a grasp low on the
+# box is free with the fingers open (outside the plate) and not once they close on the box
+PLATE = '<geom name="plate" type="box" pos="-0.2 0.5 0.1855" size="0.027 0.027 0.005"/>'
+
+
+def test_a_pick_whose_pads_close_into_the_support_is_not_free(tmp_path):
+    p = _task(tmp_path, "plate", PLATE)
+    closed = check_direct(p, CFG)
+    open_only = check_direct(p, DirectConfig(n_candidates=300, check_closed=False))
+    assert open_only.n_grasps == closed.n_grasps
+    for arm in ("left", "right"):
+        assert closed.pick_grasps[arm] <= open_only.pick_grasps[arm]
+    lost = sum(open_only.pick_grasps[a] - closed.pick_grasps[a] for a in ("left", "right"))
+    assert lost > 0, (open_only.pick_grasps, closed.pick_grasps)
+    assert sum(closed.pick_grasps.values()) > 0  # higher grasps stay free
