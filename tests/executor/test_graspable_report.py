@@ -1,0 +1,65 @@
+"""benchmarks.graspable: runs split by the one-arm check's verdict on the task's ends."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from benchmarks.graspable import end_verdicts, markdown, summarize
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _row(cfg, task, planned, succ, exe, seed=0, note=""):
+    return {"config": cfg, "task": task, "task_path": f"{task}.xml", "seed": seed,
+            "planned": planned, "succ_pct": 100.0 * succ, "exec_pct": 100.0 * exe,
+            "note": note}  # fmt: skip
+
+
+def test_summarize_counts_graspable_runs_and_plans_on_the_others():
+    ends = {
+        "a.xml": {"pick": ["left"], "place": ["right"], "verdict": "infeasible"},
+        "b.xml": {"pick": ["left", "right"], "place": ["left"], "verdict": "direct"},
+        "c.xml": {"pick": [], "place": ["left"], "verdict": "infeasible"},
+    }
+    rows = [
+        _row("sim", "a", True, 1, 1),
+        _row("sim", "b", True, 1, 0, note="rehearsal: dropped"),
+        _row("sim", "b", False, 0, 0, seed=1, note="no feasible tuple"),
+        _row("sim", "c", False, 0, 0),
+        _row("full", "a", False, 0, 0),
+    ]
+    s = summarize(rows, ends)
+    sim = s["sim"]
+    assert (sim["runs"], sim["graspable_runs"], sim["planned"]) == (4, 3, 2)
+    assert abs(sim["planned_pct"] - 200 / 3) < 1e-9 and abs(sim["exec_pct"] - 100 / 3) < 1e-9
+    assert sim["ungraspable_runs"] == 1 and sim["ungraspable_planned"] == 0
+    assert sim["ungraspable_tasks"] == ["c"]
+    assert len(sim["lost_graspable"]) == 2 and sim["lost_graspable"][0].startswith("b s0")
+    assert s["full"]["graspable_runs"] == 1 and s["full"]["planned"] == 0
+    md = markdown({"command": "x", "date": "d", "machine": "m", "wall_s": 1.0,
+                   "runs_files": ["r.jsonl"], "configs": s})  # fmt: skip
+    assert "| sim | 4 | 3 | 66.7 [" in md and "ungraspable: c." in md
+
+
+def test_end_verdicts_on_a_built_in_task():
+    v = end_verdicts(["cup"], log=lambda *_: None)["cup"]
+    assert v["pick"] and v["place"] and v["verdict"] == "direct"
+
+
+def test_a_missing_journal_is_one_line_exit_2(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-m", "benchmarks.graspable", "--runs", str(tmp_path / "none.jsonl"),
+         "--out", str(tmp_path / "out")],  # fmt: skip
+        cwd=ROOT, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 2 and "no such journal" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "out.json").exists()
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text(json.dumps({"config": "sim"}) + "\n{oops\n")
+    r = subprocess.run(
+        [sys.executable, "-m", "benchmarks.graspable", "--runs", str(bad),
+         "--out", str(tmp_path / "out")],  # fmt: skip
+        cwd=ROOT, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 2 and "bad.jsonl:2: not a JSON row" in r.stderr
