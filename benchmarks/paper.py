@@ -60,7 +60,7 @@ def parse_config(spec: str) -> PlanConfig:
     pose as the cell's depth cameras see it; "sim:profile=fast" with the fast motion profile,
     MotionConfig.fast(); "sim:half_turn=0" without the gripper's half turns,
     planner.selection.half_turn; "sim:profile=fast,stagger=0" the fast profile without its
-    staggered moves, MOTION_FLAGS)."""
+    staggered moves, MOTION_FLAGS; "idle_aside=0" the same for the idle arm aside)."""
     name, _, more = spec.partition(":")
     if name in PRESETS:  # a named configuration, with further overrides after it
         spec = PRESETS[name] + ("," + more if more else "")
@@ -126,7 +126,7 @@ PRESETS = {"sim": "scene:strategy=auto,rehearse=3,alternatives=9"}
 SCENE_SETTINGS = ("w_stability", "stability_margin", "w_conf", "half_turn")
 SCENE_FLAGS = ("half_turn",)  #: of those, the on / off ones (0 or 1)
 #: the motion settings a configuration may switch on or off (MotionConfig fields)
-MOTION_FLAGS = ("stagger",)
+MOTION_FLAGS = ("stagger", "idle_aside")
 
 
 def run_one(planner: Planner, twin: Twin, config: str, seed: int, pairs: int | None = None) -> dict:

@@ -252,6 +252,11 @@ class MotionConfig:
     #: into the first instead (STAGGER_SHARES of its duration, the earliest whose every 2 ms
     #: sample of both arms together is free); off by default (its plans unchanged)
     stagger: bool = False
+    #: a one-arm plan whose straight moves the idle arm's gripper at home blocks is planned
+    #: again with the idle arm turned aside about its base (planner.motion.sequence
+    #: IDLE_ASIDE_PAN) while the working arm goes to the pick, and back home while it returns;
+    #: the shorter plan is kept. Off by default (its plans unchanged)
+    idle_aside: bool = False
     #: the name of this motion configuration ("default", or a preset's: "fast"); a label
     #: only, recorded in the plan's segments (what a configuration does is in its fields)
     profile: str = "default"
@@ -275,7 +280,8 @@ class MotionConfig:
         tool at 0.5 m/s on approaches, lifts and retreats (twice URScript's movel default of
         0.25 m/s, a programming default, not a robot limit: each such segment still ends at
         rest at its grip or release, and keeps its line), blended sequences (`blend`),
-        staggered moves (`stagger`), and the held-object limit (`held_use_max`
+        staggered moves (`stagger`), the idle arm aside in one-arm plans (`idle_aside`), and
+        the held-object limit (`held_use_max`
         FAST_HELD_USE: a held object's load stays within half of what the grip holds). The
         velocity limits stay the cell's (the published joint speeds less 5 %). Fields given
         in `over` replace the preset's."""
@@ -286,6 +292,7 @@ class MotionConfig:
             blend=True,
             held_use_max=FAST_HELD_USE,
             stagger=True,
+            idle_aside=True,
             profile="fast",
         )
         return cls(**(kw | over))

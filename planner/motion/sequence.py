@@ -40,6 +40,10 @@ from planner.motion.timing import Trajectory
 #: its tool farthest from the other arm's base) when the receiving arm finds no way home past
 #: it after the place (SequencePlanner._way_home)
 ASIDE_PAN = (0.8, -0.8, 1.6, -1.6)
+#: [rad] shoulder-pan turns of the idle arm, from home, tried for a one-arm plan it blocks
+#: (MotionConfig.idle_aside; the two that take its tool farthest from the work, in that order)
+IDLE_ASIDE_PAN = (0.8, -0.8, 1.6, -1.6)
+IDLE_ASIDE_TRIES = 2
 #: given configurations motion must use as they are: the tuple fails when one does not hold
 #: on the model (the pre-pick, pre-place and place are solved again, recorded as fallbacks)
 STRICT = ("pk", "ho", "prerg", "rg")
@@ -63,6 +67,9 @@ class MotionResult:
 class SequencePlanner(Segments):
     """Plans one ChosenTuple (or bare KeyPoses, the cell's roles, every configuration
     solved here) into a MotionResult."""
+
+    #: (idle arm, its aside configuration) while a one-arm plan is made with it aside
+    _aside: tuple | None = None
 
     def _short_lift(self, arm: str, T_pk: np.ndarray, q_ho: np.ndarray, heights,
                     dest: str = "handover") -> tuple | None:  # fmt: skip
@@ -168,7 +175,42 @@ class SequencePlanner(Segments):
     def plan(self, chosen: ChosenTuple | KeyPoses) -> MotionResult:
         """The timed sequence through the tuple's key poses, from its configurations; a
         composite's parts one after the other (each from home to home, the object where the
-        part before left it)."""
+        part before left it). A one-arm tuple whose straight moves the idle arm blocked is
+        planned again with the idle arm aside (cfg.idle_aside), the shorter plan kept."""
+        self._aside = None
+        res = self._plan(chosen)
+        t = self._as_tuple(chosen)
+        blocked_by_idle = any("robot-robot" in v for v in res.blocked.values())
+        if not (self.cfg.idle_aside and len(t.parts) == 1 and t.strategy == "direct"
+                and blocked_by_idle):  # fmt: skip
+            return res
+        A = t.roles[0]
+        idle, home = self._other(A), self.scene.cell.home
+        keys = t.key_poses
+        work = 0.5 * (keys.pk[:3, 3] + keys.pl[:3, 3])
+        asides = [home(idle) + np.r_[d, np.zeros(5)] for d in IDLE_ASIDE_PAN]
+        asides.sort(key=lambda q: -float(np.linalg.norm(self._tcp(idle, q)[0][0] - work)))
+        best, tried = res, []
+        for q_aside in asides[:IDLE_ASIDE_TRIES]:
+            self._aside = (idle, q_aside)
+            try:
+                alt = self._plan(chosen)
+            except MotionError as e:
+                tried.append(f"pan {q_aside[0] - home(idle)[0]:+.1f}: {e}")
+                continue
+            finally:
+                self._aside = None
+            d_best, d_alt = (sum(ph.duration for ph in r.phases) for r in (best, alt))
+            tried.append(f"pan {q_aside[0] - home(idle)[0]:+.1f}: {d_alt:.2f} s")
+            if d_alt < d_best - 1e-9:
+                best = alt
+        note = f"{idle} aside tried ({'; '.join(tried)}); with it at home " + (
+            f"{sum(ph.duration for ph in res.phases):.2f} s"
+        )
+        best.planners["idle aside"] = ("kept: " if best is not res else "not kept: ") + note
+        return best
+
+    def _plan(self, chosen: ChosenTuple | KeyPoses) -> MotionResult:
         t = self._as_tuple(chosen)
         t0 = time.perf_counter()
         st0 = self._stats()
@@ -226,7 +268,11 @@ class SequencePlanner(Segments):
         what = "place" if stages[1] == "place" else "set down"
         self.release(R, f"{R} release ({what})", stage=stages[1])
         self.retreat(R, pp["place"], pp["pl_retreat"], f"{R} retreat")
-        if t.strategy == "direct":
+        if t.strategy == "direct" and self._aside is not None:  # both home together
+            idle, home = self._aside[0], self.scene.cell.home
+            self.parallel((R, home(R), f"{R} -> home"), (idle, home(idle), f"{idle} back"),
+                          f"{R} -> home, {idle} back")  # fmt: skip
+        elif t.strategy == "direct":
             self._add_motion("move", f"{R} -> home", {R: self.move(R, self.scene.cell.home(R),
                                                                    "R home")})  # fmt: skip
         else:
@@ -340,7 +386,14 @@ class SequencePlanner(Segments):
         q_pk = self._config("pk", key.pk, "pk")
         q_prepick = self._config("prepick", pp["prepick"], "pre-pick", q_ref=q_pk)
         keys["prepick"] = {H: q_prepick}
-        self._add_motion("move", f"{H} home -> pre-pick", {H: self.move(H, q_prepick, "pre-pick")})
+        if self._aside is not None:  # the idle arm aside meanwhile
+            idle, q_aside = self._aside
+            self.parallel((H, q_prepick, f"{H} home -> pre-pick"),
+                          (idle, q_aside, f"{idle} aside"),
+                          f"{H} home -> pre-pick, {idle} aside")  # fmt: skip
+        else:
+            self._add_motion("move", f"{H} home -> pre-pick",
+                             {H: self.move(H, q_prepick, "pre-pick")})  # fmt: skip
         self.cartesian(H, pp["prepick"], key.pk, "approach", f"{H} approach pick", q_end=q_pk)
         what = "pick" if stage == "pick" else "pick up again"
         self.grip(H, key.pk, f"{H} grip ({what})", stage=stage)

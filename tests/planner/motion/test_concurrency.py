@@ -1,8 +1,9 @@
-"""Staggered moves (`MotionConfig.stagger`, on in the fast profile): two arms' moves that
-collide when started together and ran one after the other become one phase in which the
-second starts part way into the first. On the cup's fixed handover tuple the receiving arm
-leaves home while the holding arm is still on its way to the handover: the plan is shorter,
-free at every 2 ms sample, within every joint limit, and executes in the twin."""
+"""Both arms busy at once in the fast profile. Staggered moves (`MotionConfig.stagger`):
+two arms' moves that collide when started together and ran one after the other become one
+phase in which the second starts part way into the first. On the cup's fixed handover tuple
+the receiving arm leaves home while the holding arm is still on its way to the handover: the
+plan is shorter, free at every 2 ms sample, within every joint limit, and executes in the
+twin. The idle arm aside (`MotionConfig.idle_aside`) in a one-arm plan: the cup's below."""
 
 import json
 from pathlib import Path
@@ -80,3 +81,28 @@ def test_the_staggered_plan_executes_in_the_twin(plans):
     rep = replay_plan(p1)
     assert rep.exec_success, rep.note
     assert rep.max_track_err_rad < ExecConfig().track_err_max / 5, rep.max_track_err_rad
+
+
+def test_the_idle_arm_turns_aside_for_the_one_arm_cup_plan():
+    """The cup's one-arm plan (fast profile): the working arm's transfer and way home pass
+    the idle arm's gripper at home (planned around it); with the idle arm turned aside while
+    the working arm goes to the pick, and back while it returns, both are straight, and the
+    plan is shorter, free, within limits and executes."""
+    from planner.api import PlanConfig, plan
+
+    assert not MotionConfig().idle_aside and MotionConfig.fast().idle_aside
+    res = plan("cup", PlanConfig(motion=MotionConfig.fast()))
+    p = res.plan
+    note = p.scores["segments"]["idle aside"]
+    assert note.startswith("kept: right aside tried"), note
+    at_home = float(note.rsplit("with it at home ", 1)[1].removesuffix(" s"))
+    assert p.duration < at_home - 0.2, (p.duration, at_home)
+    assert p.settings["strategy"] == "direct"
+    moving = [ph for ph in p.phases if ph.is_motion and "right" in ph.arms]
+    assert len(moving) == 2  # aside with the way to the pick, back with the way home
+    assert np.allclose(moving[-1].q["right"][-1], moving[0].q["right"][0])  # home again
+    scene = build_scene("cup")
+    ver = verify_plan(p, scene, accel_limits=MotionConfig.fast().accel_limits)
+    assert ver.collision_free and ver.ok, (ver.collisions[:3], ver.limit_violations[:3])
+    rep = replay_plan(p)
+    assert rep.exec_success, rep.note
