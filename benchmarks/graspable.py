@@ -1,7 +1,7 @@
 """Benchmark runs split by what the one-arm check says of each task's ends.
 
     python -m benchmarks.graspable --runs results/bench_random.runs.jsonl [--runs ...]
-        [--configs sim ...] --out results/graspable_random
+        [--configs sim ...] [--ends results/graspable_random.json] --out results/graspable_random
 
 The one-arm direct check (planner.direct: 2000 antipodal candidates, analytic IK, the whole
 cell's collision check at the pick open and closed, the pre-pick, the place and the
@@ -9,8 +9,9 @@ pre-place) is independent of the selection's sampler, filter and ranking. A task
 pick or place has no free grasp for either arm is one no strategy can do with this gripper
 (every strategy picks at the one and places at the other). The report counts, per
 configuration, the runs on tasks with both ends graspable and how many of them planned,
-succeeded and executed (Wilson 95 % intervals), and the runs on tasks with an end the
-check finds ungraspable: a plan there would contradict the check.
+succeeded and executed (Wilson 95 % intervals). A plan also proves both ends graspable: a
+task the check calls ungraspable but some run planned counts as graspable (the check's
+candidates can miss a rare grasp), listed as `check_missed`.
 """
 
 from __future__ import annotations
@@ -59,11 +60,20 @@ def end_verdicts(task_paths: list[str], log=print) -> dict[str, dict]:
 
 
 def summarize(rows: list[dict], ends: dict[str, dict]) -> dict:
-    """config -> counts over the runs on tasks with both ends graspable and on the others."""
+    """config -> counts over the runs on tasks with both ends graspable and on the others.
+
+    A task's ends count as graspable when the one-arm check finds a free grasp at both, or
+    when some run of it (any configuration in `rows`) planned: a plan grasps both ends, and
+    the check, 2000 candidates, can miss a rare grasp (`check_missed` lists those tasks)."""
+    planned_tasks = {r["task_path"] for r in rows if r["planned"]}
+
+    def by_check(path):
+        return bool(ends[path]["pick"] and ends[path]["place"])
+
     out = {}
     for cfg in dict.fromkeys(r["config"] for r in rows):
         mine = [r for r in rows if r["config"] == cfg]
-        ok = [r for r in mine if ends[r["task_path"]]["pick"] and ends[r["task_path"]]["place"]]
+        ok = [r for r in mine if by_check(r["task_path"]) or r["task_path"] in planned_tasks]
         bad = [r for r in mine if r not in ok]
         k_plan = sum(bool(r["planned"]) for r in ok)
         k_succ = sum(r["succ_pct"] > 0 for r in ok)
@@ -78,8 +88,8 @@ def summarize(rows: list[dict], ends: dict[str, dict]) -> dict:
             "succ_ci": wilson(k_succ, len(ok)),
             "exec_pct": 100 * k_exec / len(ok) if ok else float("nan"),
             "exec_ci": wilson(k_exec, len(ok)),
+            "check_missed": sorted({r["task"] for r in ok if not by_check(r["task_path"])}),
             "ungraspable_runs": len(bad),
-            "ungraspable_planned": sum(bool(r["planned"]) for r in bad),
             "ungraspable_tasks": sorted({r["task"] for r in bad}),
             "lost_graspable": sorted(
                 f"{r['task']} s{r['seed']}: {str(r.get('note', ''))[:120]}"
@@ -97,13 +107,15 @@ def markdown(payload: dict) -> str:
         f"`{payload['command']}` on {payload['date']}, {payload['machine']}; wall "
         f"{payload['wall_s']:.0f} s.",
         "",
-        "Runs read from " + ", ".join(f"`{p}`" for p in payload["runs_files"]) + ". An end "
-        "is graspable when the one-arm check (planner.direct, independent of the selection) "
-        "finds a free grasp there for some arm; every strategy picks at the one end and "
-        "places at the other, so a task with an ungraspable end is one no strategy can do.",
+        "Runs read from " + ", ".join(f"`{p}`" for p in payload["runs_files"]) + ". A "
+        "task's ends are graspable when the one-arm check (planner.direct, independent of the "
+        "selection) finds a free grasp at both for some arm, or when a run of the task "
+        "planned (a plan grasps both; the check's 2000 candidates can miss a rare grasp: "
+        "`check missed`). Every strategy picks at the one end and places at the other, so a "
+        "task with an end neither finds graspable is one no strategy found a way to do.",
         "",
         "| config | runs | both ends graspable | planned % [95 % CI] | Succ % [95 % CI] | "
-        "Exec % [95 % CI] | an end ungraspable | of those planned |",
+        "Exec % [95 % CI] | check missed | neither |",
         "|---|---|---|---|---|---|---|---|",
     ]
 
@@ -114,12 +126,14 @@ def markdown(payload: dict) -> str:
         lines.append(
             f"| {cfg} | {s['runs']} | {s['graspable_runs']} | "
             f"{pct(s['planned_pct'], s['planned_ci'])} | {pct(s['succ_pct'], s['succ_ci'])} | "
-            f"{pct(s['exec_pct'], s['exec_ci'])} | {s['ungraspable_runs']} | "
-            f"{s['ungraspable_planned']} |"
+            f"{pct(s['exec_pct'], s['exec_ci'])} | {len(s['check_missed'])} | "
+            f"{s['ungraspable_runs']} |"
         )
     for cfg, s in payload["configs"].items():
-        lines += ["", f"`{cfg}`: tasks with an end the one-arm check finds ungraspable: "
-                  + (", ".join(s["ungraspable_tasks"]) or "none") + "."]  # fmt: skip
+        lines += ["", f"`{cfg}`: tasks with an end neither the check nor a plan grasps: "
+                  + (", ".join(s["ungraspable_tasks"]) or "none") + "; graspable by a plan "
+                  "where the check found none: " + (", ".join(s["check_missed"]) or "none")
+                  + "."]  # fmt: skip
         if s["lost_graspable"]:
             lines += ["", f"`{cfg}`: runs on graspable tasks that did not execute:", ""]
             lines += [f"- {x}" for x in s["lost_graspable"]]
@@ -132,6 +146,8 @@ def main(argv=None) -> int:
     p.add_argument("--runs", type=Path, nargs="+", required=True, help="benchmark journals")
     p.add_argument("--configs", nargs="*", help="configurations to report (default: all)")
     p.add_argument("--out", type=Path, required=True, help="results stem (.json, .md)")
+    p.add_argument("--ends", type=Path, help="an earlier report's JSON: its tasks' verdicts "
+                   "are reused (the check runs only for tasks it lacks)")  # fmt: skip
     args = p.parse_args(argv)
     t0 = time.perf_counter()
     try:
@@ -139,6 +155,12 @@ def main(argv=None) -> int:
             if not f.is_file():
                 raise ValueError(f"{f}: no such journal")
         rows = read_runs(args.runs)
+        known = {}
+        if args.ends is not None:
+            try:
+                known = json.loads(args.ends.read_text())["ends"]
+            except (OSError, json.JSONDecodeError, KeyError, TypeError):
+                raise ValueError(f"{args.ends}: not a graspable report's JSON") from None
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -147,7 +169,9 @@ def main(argv=None) -> int:
     if not rows:
         print("error: no runs to report", file=sys.stderr)
         return 2
-    ends = end_verdicts(list(dict.fromkeys(r["task_path"] for r in rows)))
+    paths = list(dict.fromkeys(r["task_path"] for r in rows))
+    ends = {p: known[p] for p in paths if p in known}
+    ends |= end_verdicts([p for p in paths if p not in ends])
     payload = {
         "command": "python -m benchmarks.graspable " + " ".join(argv or sys.argv[1:]),
         "date": datetime.now(UTC).isoformat(timespec="seconds"),

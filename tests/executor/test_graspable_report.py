@@ -21,25 +21,28 @@ def test_summarize_counts_graspable_runs_and_plans_on_the_others():
         "a.xml": {"pick": ["left"], "place": ["right"], "verdict": "infeasible"},
         "b.xml": {"pick": ["left", "right"], "place": ["left"], "verdict": "direct"},
         "c.xml": {"pick": [], "place": ["left"], "verdict": "infeasible"},
+        "d.xml": {"pick": [], "place": [], "verdict": "infeasible"},
     }
     rows = [
         _row("sim", "a", True, 1, 1),
         _row("sim", "b", True, 1, 0, note="rehearsal: dropped"),
         _row("sim", "b", False, 0, 0, seed=1, note="no feasible tuple"),
         _row("sim", "c", False, 0, 0),
+        _row("sim", "d", True, 1, 1),  # planned where the check found no grasp: it missed
         _row("full", "a", False, 0, 0),
+        _row("full", "d", False, 0, 0),  # graspable by the other configuration's plan
     ]
     s = summarize(rows, ends)
     sim = s["sim"]
-    assert (sim["runs"], sim["graspable_runs"], sim["planned"]) == (4, 3, 2)
-    assert abs(sim["planned_pct"] - 200 / 3) < 1e-9 and abs(sim["exec_pct"] - 100 / 3) < 1e-9
-    assert sim["ungraspable_runs"] == 1 and sim["ungraspable_planned"] == 0
-    assert sim["ungraspable_tasks"] == ["c"]
+    assert (sim["runs"], sim["graspable_runs"], sim["planned"]) == (5, 4, 3)
+    assert sim["planned_pct"] == 75.0 and sim["exec_pct"] == 50.0
+    assert sim["ungraspable_runs"] == 1 and sim["ungraspable_tasks"] == ["c"]
+    assert sim["check_missed"] == ["d"]
     assert len(sim["lost_graspable"]) == 2 and sim["lost_graspable"][0].startswith("b s0")
-    assert s["full"]["graspable_runs"] == 1 and s["full"]["planned"] == 0
+    assert s["full"]["graspable_runs"] == 2 and s["full"]["planned"] == 0
     md = markdown({"command": "x", "date": "d", "machine": "m", "wall_s": 1.0,
                    "runs_files": ["r.jsonl"], "configs": s})  # fmt: skip
-    assert "| sim | 4 | 3 | 66.7 [" in md and "ungraspable: c." in md
+    assert "| sim | 5 | 4 | 75.0 [" in md and "grasps: c;" in md and "none: d." in md
 
 
 def test_end_verdicts_on_a_built_in_task():
