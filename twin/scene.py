@@ -30,6 +30,17 @@ FOOT_MAX = 64  #: feet per mesh part at most (the largest facets first)
 TABLE_GEOM = "table"
 
 
+def geom_label(m: mujoco.MjModel, g: int) -> str:
+    """A geom's name, or for an unnamed one (a task file need not name its geoms) its body's
+    name and its index within that body: 'tray geom 3'."""
+    name = m.geom(int(g)).name
+    if name:
+        return name
+    b = int(m.geom_bodyid[g])
+    body = m.body(b).name or f"body {b}"
+    return f"{body} geom {int(g) - int(m.body_geomadr[b])}"
+
+
 @dataclass(frozen=True)
 class ArmIndex:
     """Addresses of one arm in the composed model."""

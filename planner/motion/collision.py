@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from twin.cell import ARMS
-from twin.scene import Scene
+from twin.scene import Scene, geom_label
 from twin.sim import set_free_pose, site_pose
 
 
@@ -33,17 +33,6 @@ class Contact:
     geom1: str
     geom2: str
     dist: float  #: [m] negative = penetration
-
-
-def geom_label(m: mujoco.MjModel, g: int) -> str:
-    """A geom's name, or for an unnamed one (a task file need not name its geoms) its body's
-    name and its index within that body: 'tray geom 3'."""
-    name = m.geom(int(g)).name
-    if name:
-        return name
-    b = int(m.geom_bodyid[g])
-    body = m.body(b).name or f"body {b}"
-    return f"{body} geom {int(g) - int(m.body_geomadr[b])}"
 
 
 class CellChecker:

@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 import torch
 
-from planner.motion.collision import geom_label
+from twin.scene import geom_label
 
 _G = mujoco.mjtGeom
 PRIMITIVES = (_G.mjGEOM_BOX, _G.mjGEOM_CYLINDER, _G.mjGEOM_SPHERE, _G.mjGEOM_CAPSULE,

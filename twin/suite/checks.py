@@ -36,6 +36,11 @@ def rest_check(
     twin = Twin(task)
     if at_target:
         twin.set_object_pose(twin.scene.task.T_world_object_target)
+    return _settle(twin, seconds)
+
+
+def _settle(twin, seconds: float = REST_S) -> RestResult:
+    """How far the twin's object moves from where it is in `seconds` of physics."""
     T0 = twin.object_pose()
     twin.step(int(round(seconds / twin.dt)))
     T1 = twin.object_pose()
@@ -75,48 +80,50 @@ def check_task(path: str | Path, settle: bool = True) -> list[str]:
 PENETRATION_TOL_M = 0.005
 
 
-def penetration(task: Task, at_target: bool) -> tuple[float, str]:
-    """(depth [m], what) of the deepest overlap of the object, at its initial or target
-    pose, with anything else in the cell (0 and "" when none): from the twin's contacts."""
-    from twin.sim import Twin
+def penetration(twin) -> tuple[float, str]:
+    """(depth [m], what) of the deepest overlap of the twin's object, where it is now, with
+    anything else in the cell (0 and "" when none): from the twin's contacts."""
+    from twin.scene import geom_label
 
-    twin = Twin(task)
-    if at_target:
-        twin.set_object_pose(twin.scene.task.T_world_object_target)
-    m, d = twin.model, twin.data
+    d = twin.data
     obj = set(int(g) for g in twin.scene.object_geoms)
     depth, what = 0.0, ""
     for c in d.contact[: d.ncon]:
         g1, g2 = int(c.geom1), int(c.geom2)
         if (g1 in obj) == (g2 in obj) or -float(c.dist) <= depth:
             continue
-        other = g2 if g1 in obj else g1
-        b = int(m.geom_bodyid[other])
-        depth, what = -float(c.dist), m.geom(other).name or m.body(b).name or f"geom {other}"
+        depth, what = -float(c.dist), geom_label(twin.model, g2 if g1 in obj else g1)
     return depth, what
 
 
 def pose_problem(task: Task) -> str:
     """'' when both of the task's poses are ones the object can be in and its target is one
     it rests at, else the first problem in one line: the object inside a fixture or the
-    table at either pose (deeper than PENETRATION_TOL_M), then target_rest_problem."""
+    table at either pose (deeper than PENETRATION_TOL_M), then target_rest_problem. One
+    twin serves the three checks."""
+    from twin.sim import Twin
+
+    twin = Twin(task)
     for at_target, label in ((False, "initial"), (True, "target")):
-        depth, what = penetration(task, at_target)
+        if at_target:
+            twin.set_object_pose(twin.scene.task.T_world_object_target)
+        depth, what = penetration(twin)
         if depth > PENETRATION_TOL_M:
             return (
                 f"the {label} pose puts the object {depth * 1000:.0f} mm into '{what}' "
                 f"(it must rest on a surface, not inside it; {PENETRATION_TOL_M * 1000:.0f} mm "
                 f"allowed)"
             )
-    return target_rest_problem(task)
+    return target_rest_problem(task, twin)
 
 
-def target_rest_problem(task: Task) -> str:
+def target_rest_problem(task: Task, twin=None) -> str:
     """'' when the object set down at the task's target pose stays within the task's
     tolerances of it (POS_TOL_M, ANGLE_TOL_DEG) over REST_S of physics, else one line
     saying how far it falls or turns: a target in the air, tilted off its faces or inside a
-    fixture is one that no release can meet."""
-    r = rest_check(task, at_target=True)
+    fixture is one that no release can meet. twin: one whose object is at the target, at
+    rest, the arms at home (default: a new one)."""
+    r = rest_check(task, at_target=True) if twin is None else _settle(twin)
     if r.moved_m <= POS_TOL_M and r.turned_deg <= ANGLE_TOL_DEG:
         return ""
     return (
