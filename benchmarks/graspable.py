@@ -23,22 +23,27 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
-from benchmarks.suite import wilson
+from benchmarks.suite import run_key, wilson
 from twin.files import machine, write_results
 
 
 def read_runs(paths: list[Path]) -> list[dict]:
-    """The rows of benchmark journals (benchmarks.suite's <out>.runs.jsonl)."""
-    rows = []
+    """The rows of benchmark journals (benchmarks.suite's <out>.runs.jsonl), a run appended
+    again (a re-run) counted once, its last row, as benchmarks.suite.Journal loads them."""
+    rows = {}
     for p in paths:
         for n, line in enumerate(p.read_text().splitlines(), 1):
             if not line.strip():
                 continue
             try:
-                rows.append(json.loads(line))
+                r = json.loads(line)
             except json.JSONDecodeError:
                 raise ValueError(f"{p}:{n}: not a JSON row") from None
-    return rows
+            try:
+                rows[run_key(r["task_path"], r["config"], r["seed"])] = r
+            except (KeyError, TypeError):
+                raise ValueError(f"{p}:{n}: not a run (task_path, config, seed)") from None
+    return list(rows.values())
 
 
 def end_verdicts(task_paths: list[str], log=print) -> dict[str, dict]:
@@ -73,8 +78,10 @@ def summarize(rows: list[dict], ends: dict[str, dict]) -> dict:
     out = {}
     for cfg in dict.fromkeys(r["config"] for r in rows):
         mine = [r for r in rows if r["config"] == cfg]
-        ok = [r for r in mine if by_check(r["task_path"]) or r["task_path"] in planned_tasks]
-        bad = [r for r in mine if r not in ok]
+        ok, bad = [], []
+        for r in mine:
+            p = r["task_path"]
+            (ok if by_check(p) or p in planned_tasks else bad).append(r)
         k_plan = sum(bool(r["planned"]) for r in ok)
         k_succ = sum(r["succ_pct"] > 0 for r in ok)
         k_exec = sum(r["exec_pct"] > 0 for r in ok)

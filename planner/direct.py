@@ -133,8 +133,8 @@ def check_direct(task: Task | str | Path, cfg: DirectConfig | None = None) -> Di
             w = held_width(G_inv, P)
             pre_w = min(stroke, w + cfg.clearance)
             ctx_pk = {"width": {arm: pre_w, other: stroke}, "T_world_object": T0}
+            # holding at the place, and the fingers closed on the object at the pick
             ctx_pl = {"width": {arm: w, other: stroke}, "held": Held(arm, G_inv)}
-            ctx_closed = ctx_pl  # the fingers closed on the object where it rests
             free = {}
             for key, pre, ctx, stage in (
                 ("pk", "pre_pk", ctx_pk, "pick"),
@@ -148,7 +148,7 @@ def check_direct(task: Task | str | Path, cfg: DirectConfig | None = None) -> Di
                 # and with the fingers closed (pads that close into a support's edge or a bin
                 # wall: free open, not closed)
                 if key == "pk" and cfg.check_closed:
-                    f &= checker.free_branches(arm, s.q[i], s.ok[i], home, **ctx_closed)
+                    f &= checker.free_branches(arm, s.q[i], s.ok[i], home, **ctx_pl)
                 if (
                     not f.any()
                     or not checker.free_branches(arm, sp.q[i], sp.ok[i], home, **ctx).any()

@@ -59,10 +59,28 @@ def test_a_missing_journal_is_one_line_exit_2(tmp_path):
     assert r.returncode == 2 and "no such journal" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "out.json").exists()
     bad = tmp_path / "bad.jsonl"
-    bad.write_text(json.dumps({"config": "sim"}) + "\n{oops\n")
+    bad.write_text(json.dumps(_row("sim", "a", True, 1, 1)) + "\n{oops\n")
     r = subprocess.run(
         [sys.executable, "-m", "benchmarks.graspable", "--runs", str(bad),
          "--out", str(tmp_path / "out")],  # fmt: skip
         cwd=ROOT, capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert r.returncode == 2 and "bad.jsonl:2: not a JSON row" in r.stderr
+    bad.write_text(json.dumps({"config": "sim"}) + "\n")
+    r = subprocess.run(
+        [sys.executable, "-m", "benchmarks.graspable", "--runs", str(bad),
+         "--out", str(tmp_path / "out")],  # fmt: skip
+        cwd=ROOT, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 2 and "bad.jsonl:1: not a run" in r.stderr
+
+
+def test_a_run_appended_again_counts_once_its_last_row(tmp_path):
+    from benchmarks.graspable import read_runs
+
+    j = tmp_path / "j.runs.jsonl"
+    rows = [_row("sim", "a", False, 0, 0, note="crash"), _row("sim", "a", True, 1, 1),
+            _row("sim", "a", True, 1, 1, seed=1)]  # fmt: skip
+    j.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    got = read_runs([j])
+    assert len(got) == 2 and got[0]["planned"] and got[0]["seed"] == 0
