@@ -50,28 +50,22 @@ def test_end_verdicts_on_a_built_in_task():
     assert v["pick"] and v["place"] and v["verdict"] == "direct"
 
 
+def _report(journal, out):
+    """python -m benchmarks.graspable on one journal."""
+    cmd = [sys.executable, "-m", "benchmarks.graspable", "--runs", str(journal), "--out", str(out)]
+    return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
+
+
 def test_a_missing_journal_is_one_line_exit_2(tmp_path):
-    r = subprocess.run(
-        [sys.executable, "-m", "benchmarks.graspable", "--runs", str(tmp_path / "none.jsonl"),
-         "--out", str(tmp_path / "out")],  # fmt: skip
-        cwd=ROOT, capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+    r = _report(tmp_path / "none.jsonl", tmp_path / "out")
     assert r.returncode == 2 and "no such journal" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "out.json").exists()
     bad = tmp_path / "bad.jsonl"
     bad.write_text(json.dumps(_row("sim", "a", True, 1, 1)) + "\n{oops\n")
-    r = subprocess.run(
-        [sys.executable, "-m", "benchmarks.graspable", "--runs", str(bad),
-         "--out", str(tmp_path / "out")],  # fmt: skip
-        cwd=ROOT, capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+    r = _report(bad, tmp_path / "out")
     assert r.returncode == 2 and "bad.jsonl:2: not a JSON row" in r.stderr
     bad.write_text(json.dumps({"config": "sim"}) + "\n")
-    r = subprocess.run(
-        [sys.executable, "-m", "benchmarks.graspable", "--runs", str(bad),
-         "--out", str(tmp_path / "out")],  # fmt: skip
-        cwd=ROOT, capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+    r = _report(bad, tmp_path / "out")
     assert r.returncode == 2 and "bad.jsonl:1: not a run" in r.stderr
 
 

@@ -5,22 +5,18 @@ the receiving arm leaves home while the holding arm is still on its way to the h
 plan is shorter, free at every 2 ms sample, within every joint limit, and executes in the
 twin. The idle arm aside (`MotionConfig.idle_aside`) in a one-arm plan: the cup's below."""
 
-import json
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from executor.replay import replay_plan
 from executor.stream import ExecConfig
-from planner.motion import KeyPoses, MotionConfig, SequencePlanner, build_plan
+from planner.motion import MotionConfig, SequencePlanner, build_plan
 from planner.motion.segments import delayed
 from planner.motion.timing import Trajectory
 from planner.motion.verify import verify_plan
+from tests.planner.motion.tuples import fixed_tuple
 from twin.pointcloud import perceive
 from twin.scene import build_scene
-
-DATA = Path(__file__).parent / "data"
 
 
 def test_delayed_holds_the_start_then_follows_the_trajectory():
@@ -38,8 +34,7 @@ def test_delayed_holds_the_start_then_follows_the_trajectory():
 
 @pytest.fixture(scope="module")
 def plans():
-    d = json.loads((DATA / "cup_tuple.json").read_text())
-    key = KeyPoses(**{k: np.array(v) for k, v in d["key_poses"].items()})
+    key = fixed_tuple("cup")
     scene = build_scene("cup")
     P = perceive(scene).P_object
     out = {}

@@ -11,6 +11,7 @@ from planner.handoff import ChosenTuple, held_width, pre_poses
 from planner.motion import KeyPoses, MotionConfig, MotionError, SequencePlanner, build_plan
 from planner.motion.collision import Held
 from planner.motion.verify import verify_plan
+from tests.planner.motion.tuples import fixed_tuple
 from twin.pointcloud import perceive
 from twin.scene import build_scene
 
@@ -19,8 +20,7 @@ DATA = Path(__file__).parent / "data"
 
 @pytest.fixture(scope="module")
 def bridge():
-    d = json.loads((DATA / "bridge_brick_tuple.json").read_text())
-    key = KeyPoses(**{k: np.array(v) for k, v in d["key_poses"].items()})
+    key = fixed_tuple("bridge_brick")
     scene = build_scene("bridge_brick")
     P = perceive(scene).P_object
     res = SequencePlanner(scene, P).plan(key)

@@ -3,28 +3,19 @@ blended sequences. Its cup plan is free at every 2 ms sample, within every joint
 acceleration and jerk limit, shorter than the default's, and executes in the twin; the
 default profile's plan does not change (no blend, every segment rest to rest)."""
 
-import json
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from executor.replay import replay_plan
 from executor.stream import ExecConfig
 from planner.handoff import FAST_ACCEL, FAST_JERK
-from planner.motion import KeyPoses, MotionConfig, SequencePlanner, build_plan
+from planner.motion import MotionConfig, SequencePlanner, build_plan
 from planner.motion.timing import Trajectory, sample_ratios, time_chain
 from planner.motion.verify import verify_plan
+from tests.planner.motion.tuples import fixed_tuple
 from twin.cell import UR12E_VMAX
 from twin.pointcloud import perceive
 from twin.scene import build_scene
-
-DATA = Path(__file__).parent / "data"
-
-
-def _cup_key():
-    d = json.loads((DATA / "cup_tuple.json").read_text())
-    return KeyPoses(**{k: np.array(v) for k, v in d["key_poses"].items()})
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +24,7 @@ def plans():
     last in the same process after the fast one)."""
     scene = build_scene("cup")
     P = perceive(scene).P_object
-    key = _cup_key()
+    key = fixed_tuple("cup")
     out = {}
     for name, cfg in (("default", MotionConfig()), ("fast", MotionConfig.fast()),
                       ("default again", MotionConfig())):  # fmt: skip

@@ -2,23 +2,20 @@
 every segment in which an arm holds the object keeps the object's load on its grip within
 the bound, and the slowed segments stay free and within the joint limits."""
 
-import json
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from planner.grip import GripModel, HeldObject, held_load
 from planner.handoff import FAST_HELD_USE
-from planner.motion import KeyPoses, MotionConfig, SequencePlanner, build_plan
+from planner.motion import MotionConfig, SequencePlanner, build_plan
 from planner.motion.held import held_phases, slowed
 from planner.motion.timing import sample_ratios, time_jerk
 from planner.motion.verify import verify_plan
 from planner.plan import Phase
+from tests.planner.motion.tuples import fixed_tuple
 from twin.pointcloud import perceive
 from twin.scene import build_scene
 
-DATA = Path(__file__).parent / "data"
 #: a bound between the T-brick's use at rest on its way to the handover (0.063) and its
 #: unlimited fast-profile peak (0.077): the fast preset's own FAST_HELD_USE (0.5) is not
 #: reached on the built-in tasks, so the test asks for a tighter one to make the limit act
@@ -29,8 +26,7 @@ LIMIT = 0.07
 def plans():
     scene = build_scene("t_brick")
     P = perceive(scene).P_object
-    d = json.loads((DATA / "t_brick_tuple.json").read_text())
-    key = KeyPoses(**{k: np.array(v) for k, v in d["key_poses"].items()})
+    key = fixed_tuple("t_brick")
     out = {}
     for name, use in (("limited", LIMIT), ("unlimited", None)):
         sp = SequencePlanner(scene, P, MotionConfig.fast(held_use_max=use))

@@ -2,9 +2,6 @@
 2 ms sample, within limits, from home to home; the cup plan executed in twin physics puts
 the cup on its target."""
 
-import json
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -12,22 +9,16 @@ from executor.replay import replay_plan
 from planner.motion import KeyPoses, MotionConfig, MotionError, SequencePlanner, build_plan
 from planner.motion.verify import verify_plan
 from planner.plan import read_plan, write_plan
+from tests.planner.motion.tuples import fixed_tuple
 from twin.pointcloud import perceive
 from twin.scene import build_scene
-
-DATA = Path(__file__).parent / "data"
-
-
-def _tuple(task):
-    d = json.loads((DATA / f"{task}_tuple.json").read_text())
-    return KeyPoses(**{k: np.array(v) for k, v in d["key_poses"].items()})
 
 
 @pytest.fixture(scope="module", params=["cup", "t_brick", "bridge_brick"])
 def planned(request, tmp_path_factory):
     task = request.param
     scene = build_scene(task)
-    key = _tuple(task)
+    key = fixed_tuple(task)
     res = SequencePlanner(scene, perceive(scene).P_object).plan(key)
     plan = build_plan(scene, key, res)
     path = write_plan(plan, tmp_path_factory.mktemp(task) / "plan.json")
@@ -78,7 +69,7 @@ def test_metrics_are_reported(planned):
 
 def test_cup_plan_executed_in_physics_reaches_the_target():
     scene = build_scene("cup")
-    key = _tuple("cup")
+    key = fixed_tuple("cup")
     plan = build_plan(scene, key, SequencePlanner(scene, perceive(scene).P_object).plan(key))
     r = replay_plan(plan)
     assert not r.dropped
@@ -88,7 +79,7 @@ def test_cup_plan_executed_in_physics_reaches_the_target():
 
 def test_replay_flags_a_grip_on_nothing():
     scene = build_scene("cup")
-    key = _tuple("cup")
+    key = fixed_tuple("cup")
     plan = build_plan(scene, key, SequencePlanner(scene, perceive(scene).P_object).plan(key))
     first_grip = next(i for i, ph in enumerate(plan.phases) if ph.kind == "grip")
     plan.phases = [ph for i, ph in enumerate(plan.phases) if i >= first_grip or not ph.is_motion]
@@ -100,7 +91,7 @@ def test_replay_flags_a_grip_on_nothing():
 
 def test_unreachable_key_pose_names_it():
     scene = build_scene("cup")
-    key = _tuple("cup")
+    key = fixed_tuple("cup")
     far = key.pk.copy()
     far[:3, 3] = [-2.5, 0.5, 0.3]
     with pytest.raises(MotionError, match="key pose 'pk'.*out of reach"):
@@ -110,6 +101,6 @@ def test_unreachable_key_pose_names_it():
 def test_sequential_when_parallel_disabled():
     scene = build_scene("cup")
     res = SequencePlanner(scene, perceive(scene).P_object, MotionConfig(parallel=False)).plan(
-        _tuple("cup")
+        fixed_tuple("cup")
     )
     assert all(len(ph.arms) == 1 for ph in res.phases)

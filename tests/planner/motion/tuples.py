@@ -7,6 +7,8 @@ grasps on the task object, filtered by analytic IK and exact collision checks.
 from __future__ import annotations
 
 import functools
+import json
+from pathlib import Path
 
 import numpy as np
 
@@ -18,6 +20,14 @@ from planner.kinematics import AnalyticIK
 from planner.motion.collision import CellChecker, Held
 from twin.pointcloud import perceive
 from twin.scene import Scene
+
+DATA = Path(__file__).parent / "data"
+
+
+def fixed_tuple(task: str) -> KeyPoses:
+    """The key poses of a task's fixed handover tuple, data/<task>_tuple.json."""
+    d = json.loads((DATA / f"{task}_tuple.json").read_text())
+    return KeyPoses(**{k: np.array(v) for k, v in d["key_poses"].items()})
 
 
 def _feasible(scene, checker, arm, T, state, ctx) -> bool:
