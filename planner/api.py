@@ -479,7 +479,7 @@ def plan(task, cfg: PlanConfig | None = None, log: Log | None = None,
         res = Planner(task, cfg.motion, perception=sc).run(cfg, log, rehearse)
         res.perception = est
         return res
-    return Planner(task, cfg.motion).run(cfg, log, rehearse)
+    return Planner(truth, cfg.motion).run(cfg, log, rehearse)
 
 
 def select(task, cfg: PlanConfig | None = None, log: Log | None = None, planner=None):
