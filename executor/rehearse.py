@@ -11,6 +11,12 @@ gripper waits, "closed on nothing", the tracking limit, the final pose within 2 
 its contact moments: the lockstep twin runs about 4x faster than real time on this machine
 (a 12.6 s cup plan in 3.2 s), and a slip shows in the transfer after a grip as much as at the
 grip itself. Deterministic: the same plan ends in the same state every time.
+
+The rehearsal also watches the object in the hands (twin.holds.HoldWatch): each grip's hold,
+and how far the object moved or turned in the hand after the grip closed. A failed
+rehearsal whose object slipped names the grip it slipped in (`Rehearsal.slip`, and in its
+reason), so the planner can pass over the other tuples that carry the object in the same
+grasp (planner.api.Planner.run) instead of rehearsing the same slip again.
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ import numpy as np
 
 from executor.replay import replay_plan
 from planner.plan import Plan, plan_task
+from twin.holds import Hold, watch
 from twin.sim import Twin
 
 
@@ -36,12 +43,39 @@ class Rehearsal:
     final_angle_err_deg: float
     dropped: bool
     failure: str = ""  #: executor.metrics.FAILURE_CLASSES key, "" when it executes
+    holds: tuple = ()  #: twin.holds.Hold.as_dict() of each grip's hold, in order
+    #: the hold the object slipped in most (a Hold.as_dict() with its grip's phase name as
+    #: "grip"), None when it moved in no hand beyond twin.holds.SLIP_MM / SLIP_DEG
+    slip: dict | None = None
 
     def as_dict(self) -> dict:
         return {"ok": self.ok, "reason": self.reason, "wall_s": self.wall_s,
                 "final_pos_err_mm": 1000.0 * self.final_pos_err_m,
                 "final_angle_err_deg": self.final_angle_err_deg,
-                "dropped": self.dropped, "failure": self.failure}  # fmt: skip
+                "dropped": self.dropped, "failure": self.failure,
+                "slip": None if self.slip is None else
+                {k: v for k, v in self.slip.items() if k != "G_object"}}  # fmt: skip
+
+
+def grip_names(plan: Plan) -> dict[tuple[str, int], str]:
+    """(arm, k) -> the name of that arm's k-th grip phase in the plan (the k-th hold a
+    twin.holds.HoldWatch sees of that arm)."""
+    out, count = {}, {}
+    for ph in plan.phases:
+        if ph.kind == "grip":
+            for a in ph.arms:
+                k = count.get(a, 0)
+                out[(a, k)] = ph.name
+                count[a] = k + 1
+    return out
+
+
+def slip_phrase(h: dict) -> str:
+    """One clause on where the object slipped: "it turned 18 deg and moved 2 mm in
+    'right grip (regrasp)'"."""
+    what = (f"turned {h['drift_deg']:.0f} deg and moved {h['drift_mm']:.0f} mm"
+            if h["drift_deg"] >= 1 else f"moved {h['drift_mm']:.0f} mm")  # fmt: skip
+    return f"it {what} in the hand of '{h['grip']}'"
 
 
 class Rehearser:
@@ -51,6 +85,7 @@ class Rehearser:
         """twin: the copy to rehearse on (default: built from each plan's task, cached)."""
         self._twins: dict[str, Twin] = {}
         self._given = twin
+        self._watches: dict = {}
 
     def twin_for(self, plan: Plan) -> Twin:
         """The given twin, else the plan's task; a plan made from the cameras is rehearsed
@@ -68,15 +103,36 @@ class Rehearser:
             self._twins[key] = Twin(task)
         return self._twins[key]
 
+    def _watch(self, tw: Twin):
+        w = self._watches.get(id(tw))
+        if w is None or w.twin is not tw:
+            w = self._watches[id(tw)] = watch(tw)
+        w.reset()
+        return w
+
     def __call__(self, plan: Plan) -> Rehearsal:
         t0 = time.perf_counter()
-        rep = replay_plan(plan, self.twin_for(plan))
+        tw = self.twin_for(plan)
+        w = self._watch(tw)
+        rep = replay_plan(plan, tw)
+        names = grip_names(plan)
+
+        def named(h: Hold) -> dict:
+            return h.as_dict() | {"grip": names.get((h.arm, h.index), f"{h.arm} grip")}
+
+        worst = w.worst()
+        slip = named(worst) if worst is not None and worst.slipped else None
+        reason = "" if rep.exec_success else rep.note
+        if reason and slip is not None:
+            reason += f"; {slip_phrase(slip)}"
         return Rehearsal(
             ok=bool(rep.exec_success),
-            reason="" if rep.exec_success else rep.note,
+            reason=reason,
             wall_s=time.perf_counter() - t0,
             final_pos_err_m=float(rep.final_pos_err_m),
             final_angle_err_deg=float(rep.final_angle_err_deg),
             dropped=bool(rep.dropped),
             failure=rep.failure,
+            holds=tuple(named(h) for h in w.holds),
+            slip=slip,
         )

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.handoff import ChosenTuple, MotionConfig
+from planner.handoff import ChosenTuple, MotionConfig, same_grasp
 from planner.motion import MotionError, MotionResult, SequencePlanner, build_plan
 from planner.plan import Plan, write_plan
 from planner.selection.result import Selection
@@ -131,12 +131,46 @@ class PlanConfig:
         return sc
 
 
+class RehearsalLessons:
+    """What the failed rehearsals of one selection's tuples say of the tuples after them
+    (Planner.run): a tuple the same as one that failed (ChosenTuple.signature: the same
+    plan, the same physics, the same end) and a tuple that carries the object in a grasp
+    the object slipped in (the rehearsal's `slip`: the hold it moved most in, twin.holds;
+    planner.handoff.same_grasp: within 10 mm and 15 deg, the gripper's symmetry counted)
+    are not planned: the rehearsals left go to tuples that differ where the last ones
+    failed."""
+
+    def __init__(self):
+        self.failed: dict[bytes, int] = {}  #: signature -> the rank that failed
+        self.slipped: list[tuple[int, str, np.ndarray]] = []  #: (rank, grip, G_object)
+
+    def learn(self, rank: int, chosen: ChosenTuple, slip: dict | None) -> None:
+        self.failed.setdefault(chosen.signature(), rank)
+        if slip and slip.get("G_object") is not None:
+            G = np.asarray(slip["G_object"], float)
+            self.slipped.append((rank, str(slip.get("grip", "a grip")), G))
+
+    def why_skip(self, chosen: ChosenTuple) -> str:
+        """'' when the tuple is worth a rehearsal, else one line why not."""
+        if not self.failed:
+            return ""
+        k = self.failed.get(chosen.signature())
+        if k is not None:
+            return f"the same tuple as tuple {k}, which failed in physics"
+        for rank, grip, G in self.slipped:
+            if any(same_grasp(G, g) for g in chosen.held_grasps):
+                return (f"it carries the object in the grasp it slipped in with tuple {rank} "
+                        f"('{grip}')")  # fmt: skip
+        return ""
+
+
 @dataclass(frozen=True)
 class Attempt:
-    """One try: a selection (tuple_rank None) or the motion of one ranked tuple."""
+    """One try: a selection (tuple_rank None), the motion of one ranked tuple, its
+    rehearsal, or a tuple not planned after the rehearsals before it (`skipped`)."""
 
     seed: int
-    stage: str  #: "selection", "motion" or "rehearsal"
+    stage: str  #: "selection", "motion", "rehearsal" or "skipped"
     ok: bool
     reason: str = ""  #: why it failed (one line), empty when it did not
     tuple_rank: int | None = None  #: 0: the best-ranked tuple
@@ -362,9 +396,14 @@ class Planner:
             attempts.append(Attempt(seed, "selection", sel.feasible, sel.reason))
             t1 = time.perf_counter()
             failed_motion = failed_rehearsal = 0
+            lessons = RehearsalLessons()
             for rank, chosen in enumerate(sel.tuples):
                 if failed_motion > cfg.alternatives:
                     break
+                if rehearsals and (why := lessons.why_skip(chosen)):
+                    attempts.append(Attempt(seed, "skipped", False, why, rank))
+                    log(f"[rehearse] tuple {rank} ({chosen.strategy}) not planned: {why}")
+                    continue
                 try:
                     motion = self.plan_tuple(chosen)
                 except MotionError as e:
@@ -382,6 +421,7 @@ class Planner:
                     if not r.ok:
                         log(f"[rehearse] tuple {rank} ({chosen.strategy}) fails in physics: "
                             f"{r.reason}")  # fmt: skip
+                        lessons.learn(rank, chosen, getattr(r, "slip", None))
                         failed_rehearsal += 1
                         if failed_rehearsal >= rehearsals:
                             break

@@ -88,6 +88,27 @@ class KeyPoses:
         return cls(**{k: None if kp.get(k) is None else np.array(kp[k], float) for k in KEYS})
 
 
+#: the gripper's symmetry: its grasp frame turned a half turn about the approach axis (z)
+#: is the same grasp (the fingers swap)
+_HALF_TURN_Z = np.diag([-1.0, -1.0, 1.0, 1.0])
+
+
+def same_grasp(G1: np.ndarray, G2: np.ndarray, pos_m: float = 0.01, deg: float = 15.0) -> bool:
+    """Two object-frame grasps (4, 4) within pos_m of each other and deg of turn, the
+    gripper's half-turn symmetry about its approach axis counted. Where along the closing
+    axis (x) does not count: closing pads centre the object between them, so a grasp
+    planned off centre and the same grasp measured once closed differ along it."""
+    G1, G2 = np.asarray(G1, float), np.asarray(G2, float)
+    dp, x = G1[:3, 3] - G2[:3, 3], G1[:3, 0]
+    if np.linalg.norm(dp - (dp @ x) * x) > pos_m:
+        return False
+    cos = np.cos(np.radians(deg))
+    for G in (G2, G2 @ _HALF_TURN_Z):
+        if (np.trace(G1[:3, :3].T @ G[:3, :3]) - 1.0) / 2.0 >= cos:
+            return True
+    return False
+
+
 @dataclass(frozen=True, eq=False)
 class ChosenTuple:
     """One selected tuple, everything motion needs to plan it (frozen)."""
@@ -141,6 +162,33 @@ class ChosenTuple:
     def intermediate(self) -> list[np.ndarray]:
         """The object's poses between the stages of a composite (T_world_object, (4, 4))."""
         return [s.objects[1] for s in self.stages[:-1]]
+
+    @property
+    def held_grasps(self) -> list[np.ndarray]:
+        """The object-frame grasps (4, 4) the object is carried in, in order: each part's
+        pick, and a handover's regrasp (which carries it to the place)."""
+        out = []
+        for p in self.parts:
+            out.append(p.G_pk)
+            if p.strategy != "direct" and p.G_pl is not None:
+                out.append(p.G_pl)
+        return [np.asarray(g, float) for g in out if g is not None]
+
+    def signature(self) -> bytes:
+        """What makes two tuples the same plan (strategy, roles, key poses, grasps, the
+        checked configurations, each part's object poses), rounded to 1 mm and 0.001: two
+        tuples with one signature plan and execute alike."""
+        chunks = []
+        for p in self.parts:
+            chunks.append(f"{p.strategy}:{p.roles.holding}>{p.roles.receiving}".encode())
+            arrays = [*p.key_poses.as_dict().values(), p.G_pk, p.G_pl, *p.q.values(),
+                      *(p.objects or ())]  # fmt: skip
+            for a in arrays:
+                if a is not None:
+                    chunks.append(
+                        np.round(np.asarray(a, float) * 1000.0).astype(np.int64).tobytes()
+                    )
+        return b"|".join(chunks)
 
     def config(self, pose: str) -> tuple[str, np.ndarray | None]:
         """(arm, its chosen configuration at `pose` or None)."""

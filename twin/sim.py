@@ -60,6 +60,8 @@ class Twin:
             )  # fmt: skip
             for a in ARMS
         }
+        #: callables observer(twin) run after every physics step (twin.holds.HoldWatch)
+        self.observers: list = []
         self.reset()
 
     # --- state ---------------------------------------------------------------------------
@@ -155,6 +157,8 @@ class Twin:
                 d.ctrl[ix.act_pos] = q_ref - qd_ref * dt
                 d.ctrl[ix.act_vel] = qd_ref
             mujoco.mj_step(self.model, d)
+            for obs in self.observers:
+                obs(self)
 
     def contacts(self) -> list[tuple[str, str, float]]:
         """Active contacts as (geom1 name, geom2 name, distance)."""

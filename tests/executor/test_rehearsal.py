@@ -60,3 +60,22 @@ def test_a_rehearsed_plan_records_its_rehearsal(cup):
     assert res.ok, res.reason
     r = res.plan.scores["rehearsal"]
     assert r["ok"] and r["rejected"] == 0 and np.isfinite(r["final_pos_err_mm"])
+
+
+def test_the_rehearsal_watches_the_object_in_each_hand(cup):
+    """A grasp that holds keeps the object within a few millimetres and degrees in the hand
+    (1.5 mm and 0.7 deg for the cup: the place's touch down and the opening pads); a
+    grip that cannot hold it shows the slip in the hold it happened in, named by its grip."""
+    from twin.holds import SLIP_DEG, SLIP_MM
+
+    _, plan = cup
+    good = Rehearser()(plan)
+    grips = [ph.name for ph in plan.phases if ph.kind == "grip"]
+    assert [h["grip"] for h in good.holds] == grips
+    assert all(h["drift_mm"] < SLIP_MM / 2 and h["drift_deg"] < SLIP_DEG / 2 for h in good.holds)
+    assert good.slip is None and "slip" not in good.reason
+    weak = Rehearser(weak_grip_twin(plan, force_n=2.0))(plan)
+    assert not weak.ok and weak.slip is not None
+    assert weak.slip["drift_mm"] >= SLIP_MM or weak.slip["drift_deg"] >= SLIP_DEG
+    assert weak.slip["grip"] in grips and f"in the hand of '{weak.slip['grip']}'" in weak.reason
+    assert "\n" not in weak.reason
