@@ -31,6 +31,9 @@ from planner.plan import Plan, plan_task
 from twin.holds import Hold, watch
 from twin.sim import Twin
 
+#: the hold entries that are poses (kept on the Rehearsal, left out of its plan record)
+POSES = ("G_object", "T_carried")
+
 
 @dataclass(frozen=True)
 class Rehearsal:
@@ -43,7 +46,9 @@ class Rehearsal:
     final_angle_err_deg: float
     dropped: bool
     failure: str = ""  #: executor.metrics.FAILURE_CLASSES key, "" when it executes
-    holds: tuple = ()  #: twin.holds.Hold.as_dict() of each grip's hold, in order
+    #: twin.holds.Hold.as_dict() of each grip's hold, in order, with its grip phase's name
+    #: ("grip") and stage ("stage": "pick", "regrasp", ...; None for a hold no grip explains)
+    holds: tuple = ()
     #: the hold the object slipped in most (a Hold.as_dict() with its grip's phase name as
     #: "grip"), None when it moved in no hand beyond twin.holds.SLIP_MM / SLIP_DEG
     slip: dict | None = None
@@ -54,18 +59,18 @@ class Rehearsal:
                 "final_angle_err_deg": self.final_angle_err_deg,
                 "dropped": self.dropped, "failure": self.failure,
                 "slip": None if self.slip is None else
-                {k: v for k, v in self.slip.items() if k != "G_object"}}  # fmt: skip
+                {k: v for k, v in self.slip.items() if k not in POSES}}  # fmt: skip
 
 
-def grip_names(plan: Plan) -> dict[tuple[str, int], str]:
-    """(arm, k) -> the name of that arm's k-th grip phase in the plan (the k-th hold a
+def grip_phases(plan: Plan) -> dict[tuple[str, int], object]:
+    """(arm, k) -> that arm's k-th grip phase in the plan (the k-th hold a
     twin.holds.HoldWatch sees of that arm)."""
     out, count = {}, {}
     for ph in plan.phases:
         if ph.kind == "grip":
             for a in ph.arms:
                 k = count.get(a, 0)
-                out[(a, k)] = ph.name
+                out[(a, k)] = ph
                 count[a] = k + 1
     return out
 
@@ -115,10 +120,12 @@ class Rehearser:
         tw = self.twin_for(plan)
         w = self._watch(tw)
         rep = replay_plan(plan, tw)
-        names = grip_names(plan)
+        grips = grip_phases(plan)
 
         def named(h: Hold) -> dict:
-            return h.as_dict() | {"grip": names.get((h.arm, h.index), f"{h.arm} grip")}
+            ph = grips.get((h.arm, h.index))
+            return h.as_dict() | {"grip": f"{h.arm} grip" if ph is None else ph.name,
+                                  "stage": None if ph is None else ph.stage}  # fmt: skip
 
         worst = w.worst()
         slip = named(worst) if worst is not None and worst.slipped else None

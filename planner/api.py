@@ -131,6 +131,10 @@ class PlanConfig:
         return sc
 
 
+def _moved(moved: dict) -> str:
+    return ", ".join(f"{st} {mm:.0f} mm {deg:.0f} deg" for st, (mm, deg) in moved.items())
+
+
 class RehearsalLessons:
     """What the failed rehearsals of one selection's tuples say of the tuples after them
     (Planner.run): a tuple the same as one that failed (ChosenTuple.signature: the same
@@ -395,12 +399,16 @@ class Planner:
             sel_s = time.perf_counter() - t0
             attempts.append(Attempt(seed, "selection", sel.feasible, sel.reason))
             t1 = time.perf_counter()
-            failed_motion = failed_rehearsal = 0
+            failed_motion = failed_rehearsal = settles = 0
             lessons = RehearsalLessons()
-            for rank, chosen in enumerate(sel.tuples):
+            # (rank, tuple, {stage: (mm, deg)} when it is a ranked tuple settled after its
+            # rehearsal, planner.settle; None for the ranked tuple itself, depth)
+            pending = [(rank, t, None, 0) for rank, t in enumerate(sel.tuples)]
+            while pending:
+                rank, chosen, moved, depth = pending.pop(0)
                 if failed_motion > cfg.alternatives:
                     break
-                if rehearsals and (why := lessons.why_skip(chosen)):
+                if rehearsals and moved is None and (why := lessons.why_skip(chosen)):
                     attempts.append(Attempt(seed, "skipped", False, why, rank))
                     log(f"[rehearse] tuple {rank} ({chosen.strategy}) not planned: {why}")
                     continue
@@ -409,24 +417,38 @@ class Planner:
                 except MotionError as e:
                     attempts.append(Attempt(seed, "motion", False, str(e), rank))
                     log(f"[plan] seed {seed} tuple {rank}: {e}")
-                    failed_motion += 1
+                    failed_motion += moved is None
                     continue
                 attempts.append(Attempt(seed, "motion", True, "", rank))
                 motion_s = time.perf_counter() - t1
                 plan = self._build(sel, chosen, motion, seed, rank, motion_s)
+                if moved is not None:
+                    plan.scores["settled"] = {
+                        "after_rehearsals": depth,
+                        "moved": {st: {"mm": mm, "deg": deg} for st, (mm, deg) in moved.items()},
+                    }
                 if rehearsals:
                     r = rehearse(plan)
                     attempts.append(Attempt(seed, "rehearsal", r.ok, r.reason, rank))
                     plan.scores["rehearsal"] = r.as_dict() | {"rejected": failed_rehearsal}
                     if not r.ok:
-                        log(f"[rehearse] tuple {rank} ({chosen.strategy}) fails in physics: "
-                            f"{r.reason}")  # fmt: skip
+                        what = "settled " * (moved is not None)
+                        log(f"[rehearse] {what}tuple {rank} ({chosen.strategy}) fails in "
+                            f"physics: {r.reason}")  # fmt: skip
                         lessons.learn(rank, chosen, getattr(r, "slip", None))
+                        again = self._settle(chosen, r, depth, settles, rehearsals)
+                        if again is not None:
+                            settles += 1
+                            pending.insert(0, (rank, again[0], again[1], depth + 1))
+                            log(f"[rehearse] tuple {rank} planned again with the object where "
+                                f"the grips left it in the hand ({_moved(again[1])})")  # fmt: skip
+                            continue
                         failed_rehearsal += 1
                         if failed_rehearsal >= rehearsals:
                             break
                         continue
-                    log(f"[rehearse] tuple {rank} ({chosen.strategy}) executes in physics "
+                    what = "settled " * (moved is not None)
+                    log(f"[rehearse] {what}tuple {rank} ({chosen.strategy}) executes in physics "
                         f"({r.wall_s:.1f} s; {failed_rehearsal} ranked down)")  # fmt: skip
                 return PlanResult(
                     plan, sel, attempts, trace, sel_s, motion_s, time.perf_counter() - t_call
@@ -434,6 +456,17 @@ class Planner:
             if a + 1 < cfg.n_attempts:
                 log(f"[select] no plan with seed {seed}; trying seed {seed + 1}")
         return PlanResult(None, sel, attempts, None, sel_s, 0.0, time.perf_counter() - t_call)
+
+    def _settle(self, chosen: ChosenTuple, r, depth: int, settles: int, rehearsals: int):
+        """planner.settle.settled_tuple of a tuple whose rehearsal failed, when the grips
+        moved the object in the hand and the tuple has settles left (MAX_SETTLES in a row,
+        `rehearsals` per selection), else None."""
+        from planner.settle import MAX_SETTLES, settled_tuple
+
+        holds = getattr(r, "holds", ())
+        if not holds or depth >= MAX_SETTLES or settles >= rehearsals:
+            return None
+        return settled_tuple(chosen, holds, self.scene.task.T_world_object_target)
 
     def _build(self, sel, chosen: ChosenTuple, motion: MotionResult, seed, rank, motion_s) -> Plan:
         scores = sel.plan_scores(rank)

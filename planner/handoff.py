@@ -133,6 +133,10 @@ class ChosenTuple:
     #: (T_world_object at the start, at the end) of this tuple (4, 4) each; None: the
     #: task's initial and target poses (a stage of a composite names its own)
     objects: tuple | None = None
+    #: grip stage ("pick", "regrasp", "repick") -> the object's pose in that grip's grasp
+    #: frame (4, 4) as physics showed the grip leaves it (planner.settle); motion carries the
+    #: object so from that grip on. Empty: where the gripper closes on it as planned
+    settled: Mapping = field(default_factory=dict)
 
     def __post_init__(self):
         bad = set(self.q) - set(CONFIG_POSES)
@@ -152,6 +156,8 @@ class ChosenTuple:
         if self.objects is not None:
             T0, T1 = (np.asarray(T, float).reshape(4, 4).copy() for T in self.objects)
             object.__setattr__(self, "objects", (T0, T1))
+        object.__setattr__(self, "settled", {str(k): np.asarray(v, float).reshape(4, 4).copy()
+                                             for k, v in dict(self.settled).items()})  # fmt: skip
 
     @property
     def parts(self) -> tuple[ChosenTuple, ...]:
@@ -182,7 +188,7 @@ class ChosenTuple:
         for p in self.parts:
             chunks.append(f"{p.strategy}:{p.roles.holding}>{p.roles.receiving}".encode())
             arrays = [*p.key_poses.as_dict().values(), p.G_pk, p.G_pl, *p.q.values(),
-                      *(p.objects or ())]  # fmt: skip
+                      *(p.objects or ()), *p.settled.values()]  # fmt: skip
             for a in arrays:
                 if a is not None:
                     chunks.append(
@@ -209,6 +215,7 @@ class ChosenTuple:
             "strategy": self.strategy,
             "stages": [s.to_dict() for s in self.stages],
             "objects": None if self.objects is None else [arr(T) for T in self.objects],
+            "settled": {k: arr(v) for k, v in self.settled.items()},
         }
 
     @classmethod
@@ -227,6 +234,7 @@ class ChosenTuple:
             strategy=str(d.get("strategy", "handover")),
             stages=tuple(cls.from_dict(s) for s in d.get("stages", ())),
             objects=None if d.get("objects") is None else tuple(arr(T) for T in d["objects"]),
+            settled={k: arr(v) for k, v in (d.get("settled") or {}).items()},
         )
 
 

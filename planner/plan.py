@@ -54,6 +54,10 @@ class Phase:
     width: float | None = None
     force: float | None = None  #: [N] grip force (grip phases)
     stage: str | None = None  #: gripper phases: one of STAGES
+    #: grip phases: the object's pose in the grasp frame once gripped (4, 4), where physics
+    #: showed the grip leaves it (a settled tuple, planner.settle); None: where the gripper
+    #: closes on it as planned
+    T_grasp_object: np.ndarray | None = None
 
     @property
     def duration(self) -> float:
@@ -173,6 +177,8 @@ def write_plan(plan: Plan, path: str | Path) -> Path:
             if ph.stage not in STAGES:
                 raise PlanError(f"{path}: gripper phase {i} '{ph.name}' has stage {ph.stage!r}")
             entry.update(width=ph.width, force=ph.force, stage=ph.stage)
+            if ph.T_grasp_object is not None:
+                entry["T_grasp_object"] = _arr(ph.T_grasp_object)
         phases.append(entry)
     doc = {
         "format": "bicompodiff-plan",
@@ -241,6 +247,11 @@ def read_plan(path: str | Path) -> Plan:
             ph.width, ph.force, ph.stage = e.get("width"), e.get("force"), e.get("stage")
             if ph.stage not in STAGES:
                 raise PlanError(f"{path}: gripper phase {i} '{ph.name}' has stage {ph.stage!r}")
+            if e.get("T_grasp_object") is not None:
+                T = np.asarray(e["T_grasp_object"], float)
+                if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+                    raise PlanError(f"{path}: grip phase {i} '{ph.name}' has a bad T_grasp_object")
+                ph.T_grasp_object = T
         phases.append(ph)
     return Plan(
         task=doc["task"],

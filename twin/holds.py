@@ -47,6 +47,10 @@ class Hold:
     drift_mm: float = 0.0  #: the largest distance of the object from its reference in the hand
     drift_deg: float = 0.0  #: the largest angle
     t_drift: float | None = None  #: [s] when the drift first reached the slip thresholds
+    #: (4, 4) T_grasp_object at the hold's last observation in which the object touched
+    #: nothing but this arm's gripper (carried: before a handover's other hand or the place's
+    #: support touched it), None when never so: where the grip left it in the hand
+    T_carried: np.ndarray | None = None
 
     @property
     def slipped(self) -> bool:
@@ -57,10 +61,13 @@ class Hold:
         return max(self.drift_mm / SLIP_MM, self.drift_deg / SLIP_DEG)
 
     def as_dict(self) -> dict:
+        def arr(T):
+            return None if T is None else T.tolist()
+
         return {"arm": self.arm, "index": self.index, "t_start": self.t_start,
                 "t_end": self.t_end, "drift_mm": self.drift_mm, "drift_deg": self.drift_deg,
                 "t_drift": self.t_drift, "slipped": self.slipped,
-                "G_object": None if self.G_object is None else self.G_object.tolist()}  # fmt: skip
+                "G_object": arr(self.G_object), "T_carried": arr(self.T_carried)}  # fmt: skip
 
 
 def _angle_deg(R: np.ndarray) -> float:
@@ -78,6 +85,7 @@ class HoldWatch:
         #: arm -> the two finger bodies (those of its pad geoms; the pads' grid cells too)
         self._fingers = {a: tuple(int(m.geom_bodyid[g]) for g in sc.arms[a].pad_geoms)
                          for a in ARMS}  # fmt: skip
+        self._arm_bodies = {a: {int(b) for b in sc.arms[a].body_ids} for a in ARMS}
         self.reset()
 
     def reset(self) -> None:
@@ -96,25 +104,22 @@ class HoldWatch:
             return
         self.observe()
 
-    def _touching(self) -> dict[str, bool]:
+    def _touched(self) -> set[int]:
+        """The bodies the object touches now."""
         d, m = self.twin.data, self.twin.model
         n = d.ncon
-        out = {a: False for a in ARMS}
         if n == 0:
-            return out
-        g = d.contact.geom[:n]
-        b = m.geom_bodyid[g]  # (n, 2)
+            return set()
+        b = m.geom_bodyid[d.contact.geom[:n]]  # (n, 2)
         on_obj = b == self._obj_body
         other = np.where(on_obj[:, 0], b[:, 1], np.where(on_obj[:, 1], b[:, 0], -1))
-        touched = set(other[on_obj.any(axis=1)].tolist())
-        for a, (f1, f2) in self._fingers.items():
-            out[a] = f1 in touched and f2 in touched
-        return out
+        return set(other[on_obj.any(axis=1)].tolist())
 
     def observe(self) -> None:
         tw = self.twin
         t = float(tw.time)
-        touching = self._touching()
+        touched = self._touched()
+        touching = {a: f1 in touched and f2 in touched for a, (f1, f2) in self._fingers.items()}
         T_wo = None
         for a in ARMS:
             h = self._open.get(a)
@@ -146,6 +151,8 @@ class HoldWatch:
                 self._ref[a], self._width[a] = T_go, tw.gripper_width(a)
                 h.G_object = np.linalg.inv(T_go)
             elif a in self._ref:
+                if touching[a] and touched <= self._arm_bodies[a]:
+                    h.T_carried = T_go
                 ref = self._ref[a]
                 mm = 1000.0 * float(np.linalg.norm(T_go[:3, 3] - ref[:3, 3]))
                 deg = _angle_deg(ref[:3, :3].T @ T_go[:3, :3])

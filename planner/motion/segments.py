@@ -423,12 +423,22 @@ class Segments:
         self.T_obj = self.checker.T_world_object.copy()
 
     def grip(self, arm: str, T_world_grasp: np.ndarray, name: str, stage: str):
+        """arm closes on the object at T_world_grasp: held where the gripper closed on it,
+        or where the tuple says physics leaves it (ChosenTuple.settled[stage]; the object
+        then moves to that pose in the hand, as it does when the pads close)."""
         self._update_object()
-        T_go = np.linalg.inv(T_world_grasp) @ self.T_obj
+        chosen = getattr(self, "chosen", None)
+        settled = None if chosen is None else chosen.settled.get(stage)
+        if settled is None:
+            T_go = np.linalg.inv(T_world_grasp) @ self.T_obj
+        else:
+            T_go = np.asarray(settled, float)
+            self.T_obj = T_world_grasp @ T_go
         self.width[arm] = held_width(T_go, self.P_object)
         self.held = Held(arm, T_go)
         ph = Phase(name=name, kind="grip", arms=(arm,), width=self.width[arm],
-                   force=self.grip_force, stage=stage)  # fmt: skip
+                   force=self.grip_force, stage=stage,
+                   T_grasp_object=None if settled is None else T_go.copy())  # fmt: skip
         self._grips[id(ph)] = self.held
         self.phases.append(ph)
 

@@ -55,7 +55,11 @@ def verify_plan(
             a = ph.arms[0]
             ch.set_state(q, width=width, held=held, T_world_object=T_obj)
             T_obj = ch.T_world_object.copy()
-            held = Held(a, np.linalg.inv(ch.grasp_pose(a)) @ T_obj)
+            if ph.T_grasp_object is not None:  # a settled grip: where physics leaves it
+                held = Held(a, np.asarray(ph.T_grasp_object, float))
+                T_obj = ch.grasp_pose(a) @ held.T_grasp_object
+            else:
+                held = Held(a, np.linalg.inv(ch.grasp_pose(a)) @ T_obj)
             width[a] = ph.width if ph.width is not None else 0.0
             continue
         if ph.kind == "release":
