@@ -141,8 +141,10 @@ class RehearsalLessons:
     plan, the same physics, the same end) and a tuple that carries the object in a grasp
     the object slipped in (the rehearsal's `slip`: the hold it moved most in, twin.holds;
     planner.handoff.same_grasp: within 10 mm and 15 deg, the gripper's symmetry counted)
-    are not planned: the rehearsals left go to tuples that differ where the last ones
-    failed."""
+    go last: the same tuple is not planned again, one carrying a slipped grasp only after
+    every other tuple (a slip can depend on the motion as well as on the grasp: on
+    suite_medium_06 a pick that dropped the cup on one transfer carries it on another), so
+    the rehearsals left go first to tuples that differ where the last ones failed."""
 
     def __init__(self):
         self.failed: dict[bytes, int] = {}  #: signature -> the rank that failed
@@ -153,6 +155,10 @@ class RehearsalLessons:
         if slip and slip.get("G_object") is not None:
             G = np.asarray(slip["G_object"], float)
             self.slipped.append((rank, str(slip.get("grip", "a grip")), G))
+
+    def repeats(self, chosen: ChosenTuple) -> bool:
+        """The tuple is the same as one that failed (its rehearsal would end alike)."""
+        return chosen.signature() in self.failed
 
     def why_skip(self, chosen: ChosenTuple) -> str:
         """'' when the tuple is worth a rehearsal, else one line why not."""
@@ -404,14 +410,23 @@ class Planner:
             # (rank, tuple, {stage: (mm, deg)} when it is a ranked tuple settled after its
             # rehearsal, planner.settle; None for the ranked tuple itself, depth)
             pending = [(rank, t, None, 0) for rank, t in enumerate(sel.tuples)]
-            while pending:
+            deferred: list = []  # tuples carrying a slipped grasp: after all the others
+            while pending or deferred:
+                if not pending:
+                    pending, deferred = [(*d, -1) for d in deferred], []
                 rank, chosen, moved, depth = pending.pop(0)
                 if failed_motion > cfg.alternatives:
                     break
                 if rehearsals and moved is None and (why := lessons.why_skip(chosen)):
-                    attempts.append(Attempt(seed, "skipped", False, why, rank))
-                    log(f"[rehearse] tuple {rank} ({chosen.strategy}) not planned: {why}")
-                    continue
+                    if lessons.repeats(chosen):
+                        attempts.append(Attempt(seed, "skipped", False, why, rank))
+                        log(f"[rehearse] tuple {rank} ({chosen.strategy}) not planned: {why}")
+                        continue
+                    if depth == 0:  # a slip can depend on the motion: tried last, not never
+                        deferred.append((rank, chosen, moved))
+                        log(f"[rehearse] tuple {rank} ({chosen.strategy}) deferred: {why}")
+                        continue
+                depth = max(depth, 0)
                 try:
                     motion = self.plan_tuple(chosen)
                 except MotionError as e:

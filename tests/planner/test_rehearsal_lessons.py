@@ -41,6 +41,7 @@ def test_a_tuple_like_one_that_failed_in_physics_is_not_planned():
     assert lessons.why_skip(failed) == ""
     lessons.learn(0, failed, None)
     assert "same tuple as tuple 0" in lessons.why_skip(_tuple(pick, regrasp))
+    assert lessons.repeats(_tuple(pick, regrasp))
     # another handover pose with the same grasps: no slip was seen, so it is worth a try
     assert lessons.why_skip(_tuple(pick, regrasp, ho_x=0.4)) == ""
     lessons.learn(
@@ -50,6 +51,7 @@ def test_a_tuple_like_one_that_failed_in_physics_is_not_planned():
     )
     why = lessons.why_skip(_tuple(other, regrasp, ho_x=0.5))
     assert "slipped in with tuple 1" in why and "right grip (regrasp)" in why
+    assert not lessons.repeats(_tuple(other, regrasp, ho_x=0.5))  # deferred, not dropped
     # a one-arm tuple carries the object in its pick only: the place grasp is the same one
     assert lessons.why_skip(_tuple(pick, pick, strategy="direct")) == ""
     assert lessons.why_skip(_tuple(other, _grasp(y=-0.05))) == ""
