@@ -156,22 +156,26 @@ class RehearsalLessons:
             G = np.asarray(slip["G_object"], float)
             self.slipped.append((rank, str(slip.get("grip", "a grip")), G))
 
-    def repeats(self, chosen: ChosenTuple) -> bool:
-        """The tuple is the same as one that failed (its rehearsal would end alike)."""
-        return chosen.signature() in self.failed
+    def why_repeat(self, chosen: ChosenTuple) -> str:
+        """One line when the tuple is the same as one that failed (its rehearsal would end
+        alike), else ''."""
+        k = self.failed.get(chosen.signature()) if self.failed else None
+        return "" if k is None else f"the same tuple as tuple {k}, which failed in physics"
 
-    def why_skip(self, chosen: ChosenTuple) -> str:
-        """'' when the tuple is worth a rehearsal, else one line why not."""
-        if not self.failed:
-            return ""
-        k = self.failed.get(chosen.signature())
-        if k is not None:
-            return f"the same tuple as tuple {k}, which failed in physics"
+    def why_slipped(self, chosen: ChosenTuple) -> str:
+        """One line when the tuple carries the object in a grasp it slipped in, else ''."""
         for rank, grip, G in self.slipped:
             if any(same_grasp(G, g) for g in chosen.held_grasps):
                 return (f"it carries the object in the grasp it slipped in with tuple {rank} "
                         f"('{grip}')")  # fmt: skip
         return ""
+
+    def repeats(self, chosen: ChosenTuple) -> bool:
+        return bool(self.why_repeat(chosen))
+
+    def why_skip(self, chosen: ChosenTuple) -> str:
+        """'' when the tuple is worth a rehearsal now, else one line why not."""
+        return self.why_repeat(chosen) or self.why_slipped(chosen)
 
 
 @dataclass(frozen=True)
@@ -411,22 +415,24 @@ class Planner:
             # rehearsal, planner.settle; None for the ranked tuple itself, depth)
             pending = [(rank, t, None, 0) for rank, t in enumerate(sel.tuples)]
             deferred: list = []  # tuples carrying a slipped grasp: after all the others
+            defer = True  # until the deferred ones are the pending ones
             while pending or deferred:
                 if not pending:
-                    pending, deferred = [(*d, -1) for d in deferred], []
+                    pending, deferred, defer = deferred, [], False
                 rank, chosen, moved, depth = pending.pop(0)
                 if failed_motion > cfg.alternatives:
                     break
-                if rehearsals and moved is None and (why := lessons.why_skip(chosen)):
-                    if lessons.repeats(chosen):
+                label = "settled " * (moved is not None)
+                if rehearsals and moved is None:
+                    if why := lessons.why_repeat(chosen):
                         attempts.append(Attempt(seed, "skipped", False, why, rank))
                         log(f"[rehearse] tuple {rank} ({chosen.strategy}) not planned: {why}")
                         continue
-                    if depth == 0:  # a slip can depend on the motion: tried last, not never
-                        deferred.append((rank, chosen, moved))
+                    # a slip can depend on the motion: such a tuple is tried last, not never
+                    if defer and (why := lessons.why_slipped(chosen)):
+                        deferred.append((rank, chosen, moved, depth))
                         log(f"[rehearse] tuple {rank} ({chosen.strategy}) deferred: {why}")
                         continue
-                depth = max(depth, 0)
                 try:
                     motion = self.plan_tuple(chosen)
                 except MotionError as e:
@@ -447,8 +453,7 @@ class Planner:
                     attempts.append(Attempt(seed, "rehearsal", r.ok, r.reason, rank))
                     plan.scores["rehearsal"] = r.as_dict() | {"rejected": failed_rehearsal}
                     if not r.ok:
-                        what = "settled " * (moved is not None)
-                        log(f"[rehearse] {what}tuple {rank} ({chosen.strategy}) fails in "
+                        log(f"[rehearse] {label}tuple {rank} ({chosen.strategy}) fails in "
                             f"physics: {r.reason}")  # fmt: skip
                         lessons.learn(rank, chosen, getattr(r, "slip", None))
                         again = self._settle(chosen, r, depth, settles, rehearsals)
@@ -462,8 +467,7 @@ class Planner:
                         if failed_rehearsal >= rehearsals:
                             break
                         continue
-                    what = "settled " * (moved is not None)
-                    log(f"[rehearse] {what}tuple {rank} ({chosen.strategy}) executes in physics "
+                    log(f"[rehearse] {label}tuple {rank} ({chosen.strategy}) executes in physics "
                         f"({r.wall_s:.1f} s; {failed_rehearsal} ranked down)")  # fmt: skip
                 return PlanResult(
                     plan, sel, attempts, trace, sel_s, motion_s, time.perf_counter() - t_call

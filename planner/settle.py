@@ -32,6 +32,7 @@ from dataclasses import replace
 import numpy as np
 
 from planner.handoff import ChosenTuple, KeyPoses
+from twin.poses import pose_error
 
 #: a carried pose this far from the planned one (either figure) is worth planning again for
 SETTLE_MM, SETTLE_DEG = 2.0, 2.0
@@ -39,11 +40,10 @@ SETTLE_MM, SETTLE_DEG = 2.0, 2.0
 MAX_SETTLES = 2
 
 
-def _diff(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:
-    """([mm], [deg]) between two poses."""
-    mm = 1000.0 * float(np.linalg.norm(T_a[:3, 3] - T_b[:3, 3]))
-    c = (np.trace(T_a[:3, :3].T @ T_b[:3, :3]) - 1.0) / 2.0
-    return mm, float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+def _diff(T: np.ndarray, T_ref: np.ndarray) -> tuple[float, float]:
+    """([mm], [deg]) of a pose from a reference pose."""
+    m, deg = pose_error(T, T_ref)
+    return 1000.0 * m, deg
 
 
 def carried_poses(holds) -> dict[str, np.ndarray]:

@@ -22,19 +22,12 @@ import numpy as np
 from dm_env import specs
 
 from twin.cell import ARMS, UR12E_Q_MAX, UR12E_Q_MIN
-from twin.poses import rot_angle
+from twin.poses import pose_error
 from twin.sim import Twin
 from twin.task import ANGLE_TOL_DEG, POS_TOL_M  # the task's tolerances (Exec %, the episode)
 
 CONTROL_PERIOD_S = 0.002  #: [s] the twin's control period (one physics step, 500 Hz)
 GRIPPER_CLOSE = 0.5  #: a gripper command at or above this closes the gripper, below opens it
-
-
-def pose_error(T_world_object: np.ndarray, T_world_target: np.ndarray) -> tuple[float, float]:
-    """(position error [m], rotation angle error [deg]) of a pose to a target."""
-    e_pos = float(np.linalg.norm(T_world_object[:3, 3] - T_world_target[:3, 3]))
-    R = T_world_target[:3, :3].T @ T_world_object[:3, :3]
-    return e_pos, float(np.degrees(rot_angle(R)))
 
 
 def pose_reward(e_pos_m: float, e_rot_deg: float) -> float:

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from twin.cell import ARMS
+from twin.poses import pose_error
 
 SETTLE_OBS = 5  #: observations after a hold begins when its reference pose is taken
 RELEASE_OBS = 3  #: observations without both fingers touching that end a hold
@@ -68,10 +69,6 @@ class Hold:
                 "t_end": self.t_end, "drift_mm": self.drift_mm, "drift_deg": self.drift_deg,
                 "t_drift": self.t_drift, "slipped": self.slipped,
                 "G_object": arr(self.G_object), "T_carried": arr(self.T_carried)}  # fmt: skip
-
-
-def _angle_deg(R: np.ndarray) -> float:
-    return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))))
 
 
 class HoldWatch:
@@ -153,10 +150,8 @@ class HoldWatch:
             elif a in self._ref:
                 if touching[a] and touched <= self._arm_bodies[a]:
                     h.T_carried = T_go
-                ref = self._ref[a]
-                mm = 1000.0 * float(np.linalg.norm(T_go[:3, 3] - ref[:3, 3]))
-                deg = _angle_deg(ref[:3, :3].T @ T_go[:3, :3])
-                h.drift_mm, h.drift_deg = max(h.drift_mm, mm), max(h.drift_deg, deg)
+                m, deg = pose_error(T_go, self._ref[a])
+                h.drift_mm, h.drift_deg = max(h.drift_mm, 1000.0 * m), max(h.drift_deg, deg)
                 if h.t_drift is None and h.slipped:
                     h.t_drift = t
 

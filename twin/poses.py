@@ -84,6 +84,12 @@ def rot_angle(R) -> float:
     return float(np.linalg.norm(rotvec(R)))
 
 
+def pose_error(T: np.ndarray, T_ref: np.ndarray) -> tuple[float, float]:
+    """(distance [m], rotation angle [deg]) of a pose (4, 4) from a reference pose."""
+    e_pos = float(np.linalg.norm(T[:3, 3] - T_ref[:3, 3]))
+    return e_pos, float(np.degrees(rot_angle(T_ref[:3, :3].T @ T[:3, :3])))
+
+
 def rot_err(R_target, R) -> np.ndarray:
     """Rotation vector (3,) [rad] taking R to R_target, in the world frame."""
     return rotvec(np.asarray(R_target, dtype=float) @ np.asarray(R, dtype=float).T)

@@ -6,12 +6,12 @@ import numpy as np
 
 from planner.api import RehearsalLessons
 from planner.handoff import ChosenTuple, same_grasp
+from twin.poses import axis_angle_to_mat
 
 
 def _grasp(x=0.0, y=0.0, z=0.1, turn_deg=0.0):
-    a = np.radians(turn_deg)
     G = np.eye(4)
-    G[:3, :3] = [[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]]
+    G[:3, :3] = axis_angle_to_mat((0, 0, 1), np.radians(turn_deg))
     G[:3, 3] = (x, y, z)
     return G
 

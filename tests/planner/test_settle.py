@@ -14,13 +14,12 @@ from planner.handoff import ChosenTuple
 from planner.motion.verify import verify_plan
 from planner.plan import read_plan, write_plan
 from planner.settle import SETTLE_DEG, settled_tuple
+from twin.poses import axis_angle_to_mat
 
 
 def _turn(deg: float, axis=(1.0, 0.0, 0.0)) -> np.ndarray:
-    a, k = np.radians(deg), np.asarray(axis, float) / np.linalg.norm(axis)
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     T = np.eye(4)
-    T[:3, :3] = np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * K @ K
+    T[:3, :3] = axis_angle_to_mat(axis, np.radians(deg))
     return T
 
 

@@ -6,8 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
+from twin.poses import pose_error
 from twin.task import ANGLE_TOL_DEG, POS_TOL_M, Task, load_task
 
 REST_S = 0.5  #: [s] physics settle in the twin
@@ -43,12 +42,7 @@ def _settle(twin, seconds: float = REST_S) -> RestResult:
     """How far the twin's object moves from where it is in `seconds` of physics."""
     T0 = twin.object_pose()
     twin.step(int(round(seconds / twin.dt)))
-    T1 = twin.object_pose()
-    c = (np.trace(T0[:3, :3].T @ T1[:3, :3]) - 1) / 2
-    return RestResult(
-        float(np.linalg.norm(T1[:3, 3] - T0[:3, 3])),
-        float(np.degrees(np.arccos(np.clip(c, -1, 1)))),
-    )
+    return RestResult(*pose_error(twin.object_pose(), T0))
 
 
 def check_task(path: str | Path, settle: bool = True) -> list[str]:
